@@ -1,0 +1,15 @@
+"""Gymnasium environments of h2g-bench (imported as ``h2g_bench.envs``)."""
+
+from __future__ import annotations
+
+ENV_IDS = ("H2G-Place-v0",)
+
+
+def register_envs() -> None:
+    import gymnasium as gym
+
+    for env_id in ENV_IDS:
+        for full in (env_id, f"h2g_bench/{env_id}"):
+            if full not in gym.registry:
+                gym.register(id=full, entry_point="h2g_bench.envs.place:PlaceEnv", max_episode_steps=None,
+                             disable_env_checker=False)

@@ -1,0 +1,258 @@
+"""``H2G-Place-v0``: reproduce a demonstrated pick-and-place with the R1 Lite.
+
+Each reset rebuilds the scene for one episode of a dataset (object mesh, its initial pose and the
+target placement) and hands the method-visible demonstration to the caller in ``info["demo"]``.
+
+Actions
+  ``control_mode="ee_pose"`` (default): ``[x, y, z, qw, qx, qy, qz, g]`` — an absolute TCP target
+  pose for the active arm (IK inside, warm-started) and the gripper opening g ∈ [0, 1]
+  (0 = close with the force limit, 1 = fully open).
+  ``control_mode="joint_pos"``: ``[left q1..q6, left g, right q1..q6, right g]`` (GalaxeaManipSim's
+  14-D layout).
+Termination: the object leaves the table. Truncation: ``max_episode_steps`` control steps.
+At the end of an episode ``info["metrics"]`` holds SR, TOPA, TS and the executed GOA with their raw
+inputs. Reward is sparse: 1 while the released object rests within 0.1·W of its target.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from h2g_bench.data.io import Dataset
+from h2g_bench.data.schema import Episode
+from h2g_bench.geometry import pose_to_pos_quat, quat_to_matrix
+from h2g_bench.metrics import SR_FRACTION, TABLE_WIDTH
+from h2g_bench.scoring import score_episode
+from h2g_bench.sim.kinematics import arm_kinematics
+from h2g_bench.sim.robot import ARMS
+from h2g_bench.sim.scene_constants import CONTROL_DT, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z
+from h2g_bench.sim.simulation import Simulation
+
+CONTROL_MODES = ("ee_pose", "joint_pos")
+CLOSED_BELOW = 0.5  # gripper command below this counts as "holding" for the manipulation phase
+
+
+class PlaceEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
+
+    def __init__(self, dataset: str | Path | Dataset | None = None, suite: str = "mini", split: str = "test",
+                 control_mode: str = "ee_pose", arm: str = "auto", render_mode: str | None = None,
+                 camera: str = "third_person", max_episode_steps: int = 600,
+                 episodes: list[str] | None = None):
+        if control_mode not in CONTROL_MODES:
+            raise ValueError(f"control_mode must be one of {CONTROL_MODES}, got {control_mode!r}")
+        if arm not in (*ARMS, "auto"):
+            raise ValueError(f"arm must be 'left', 'right' or 'auto', got {arm!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.control_mode = control_mode
+        self.arm_option = arm
+        self.render_mode = render_mode
+        self.camera = camera
+        self.max_episode_steps = int(max_episode_steps)
+        self._dataset_arg = dataset
+        self._suite = suite
+        self.split = split
+        self._episode_ids = episodes
+        self._dataset: Dataset | None = dataset if isinstance(dataset, Dataset) else None
+        self.sim: Simulation | None = None
+        self.episode: Episode | None = None
+        self.arm = "left"
+
+        if control_mode == "ee_pose":
+            low = np.array([-2, -2, 0, -1, -1, -1, -1, 0], dtype=np.float64)
+            high = np.array([2, 2, 2.5, 1, 1, 1, 1, 1], dtype=np.float64)
+        else:
+            kin = [arm_kinematics(a) for a in ARMS]
+            low = np.concatenate([np.r_[k.lower, 0.0] for k in kin])
+            high = np.concatenate([np.r_[k.upper, 1.0] for k in kin])
+        self.action_space = spaces.Box(low, high, dtype=np.float64)
+        big = np.inf
+        obs = {}
+        for a in ARMS:
+            obs[f"{a}_qpos"] = spaces.Box(-big, big, (6,), np.float64)
+            obs[f"{a}_qvel"] = spaces.Box(-big, big, (6,), np.float64)
+            obs[f"{a}_tcp_pose"] = spaces.Box(-big, big, (7,), np.float64)
+            obs[f"{a}_gripper_width"] = spaces.Box(-0.01, 0.11, (1,), np.float64)
+        obs["object_pose"] = spaces.Box(-big, big, (7,), np.float64)
+        obs["target_pose"] = spaces.Box(-big, big, (7,), np.float64)
+        self.observation_space = spaces.Dict(obs)
+        self._reset_record()
+
+    # ------------------------------------------------------------------------------ data
+    @property
+    def dataset(self) -> Dataset:
+        if self._dataset is None:
+            if self._dataset_arg is not None:
+                self._dataset = Dataset(self._dataset_arg)
+            else:
+                from h2g_bench.data.suites import ensure_suite
+
+                self._dataset = Dataset(ensure_suite(self._suite))
+        return self._dataset
+
+    def _pick_episode(self, options: dict[str, Any]) -> tuple[Episode, Any]:
+        ep = options.get("episode")
+        mesh = options.get("mesh")
+        if isinstance(ep, Episode):
+            if mesh is None:
+                mesh = self.dataset.mesh(ep.object_id)
+            return ep, mesh
+        if ep is None:
+            ids = self._episode_ids or self.dataset.episode_ids(self.split, include_flagged=False)
+            if not ids:
+                raise ValueError(f"split '{self.split}' of {self.dataset.root} has no episodes")
+            ep = ids[int(self.np_random.integers(len(ids)))]
+        episode = self.dataset.load(str(ep))
+        return episode, mesh if mesh is not None else self.dataset.mesh(episode.object_id)
+
+    # ------------------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        episode, mesh = self._pick_episode(options)
+        if self.sim is not None:
+            self.sim.close_renderer()
+        self.episode = episode
+        self.sim = Simulation(mesh, episode.arrays["object_pose_start"], episode.arrays["object_pose_end"])
+        arm = options.get("arm", self.arm_option)
+        if arm == "auto":
+            arm = "left" if episode.arrays["object_pose_start"][1, 3] >= 0 else "right"
+        if arm not in ARMS:
+            raise ValueError(f"options['arm'] must be 'left', 'right' or 'auto', got {arm!r}")
+        self.arm = arm
+        self._reset_record()
+        self._q_warm = {a: self.sim.arm_qpos(a) for a in ARMS}
+        # let the object settle onto the table before the first observation
+        self.sim.step(50)
+        info = {"demo": episode.to_demo(mesh), "episode_id": episode.id, "arm": self.arm}
+        return self._obs(), info
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action contains NaN or inf")
+        info: dict[str, Any] = {"ik_failure": False}
+        if self.control_mode == "ee_pose":
+            q = a[3:7]
+            if np.linalg.norm(q) < 1e-6:
+                raise ValueError("action quaternion has zero norm")
+            T = np.eye(4)
+            T[:3, :3] = quat_to_matrix(q)
+            T[:3, 3] = a[:3]
+            res = arm_kinematics(self.arm).ik(T, self._q_warm[self.arm], restarts=0, max_iters=60)
+            if not res.success:
+                # a fresh start can escape a local minimum; keep whichever is better
+                retry = arm_kinematics(self.arm).ik(T, self._q_warm[self.arm], restarts=3, max_iters=80,
+                                                    rng=self.np_random)
+                if retry.pos_err + 0.1 * retry.rot_err < res.pos_err + 0.1 * res.rot_err:
+                    res = retry
+            info["ik_failure"] = not res.success
+            info["ik_pos_err"] = res.pos_err
+            self._ik_failures += int(not res.success)
+            self._q_warm[self.arm] = res.q
+            self.sim.set_arm_target(self.arm, res.q)
+            grip = {self.arm: float(a[7])}
+        else:
+            grip = {}
+            for i, arm in enumerate(ARMS):
+                self.sim.set_arm_target(arm, a[7 * i : 7 * i + 6])
+                grip[arm] = float(a[7 * i + 6])
+        for arm, g in grip.items():
+            self.sim.set_gripper(arm, g)
+        self.sim.step()
+        self._steps += 1
+        self._record(grip.get(self.arm, 1.0))
+        obs = self._obs()
+        terminated = self._object_off_table()
+        truncated = self._steps >= self.max_episode_steps
+        reward = float(self._at_target() and grip.get(self.arm, 1.0) >= CLOSED_BELOW)
+        if terminated or truncated:
+            info["metrics"] = self.episode_metrics()
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.sim is None:
+            return None
+        return self.sim.render(self.camera)
+
+    def close(self):
+        if self.sim is not None:
+            self.sim.close_renderer()
+
+    # ------------------------------------------------------------------------------ helpers
+    def _obs(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        out = {}
+        for a in ARMS:
+            out[f"{a}_qpos"] = s.arm_qpos(a)
+            out[f"{a}_qvel"] = s.arm_qvel(a)
+            out[f"{a}_tcp_pose"] = pose_to_pos_quat(s.tcp_pose(a))
+            out[f"{a}_gripper_width"] = np.array([np.clip(s.gripper_width(a), -0.01, 0.11)])
+        out["object_pose"] = pose_to_pos_quat(s.object_pose())
+        out["target_pose"] = pose_to_pos_quat(self.episode.arrays["object_pose_end"])
+        return out
+
+    def _reset_record(self) -> None:
+        self._steps = 0
+        self._ik_failures = 0
+        self._tcp: list[np.ndarray] = []
+        self._closed: list[bool] = []
+        self._grasp_pose: np.ndarray | None = None
+        self._objects: list[np.ndarray] = []
+
+    def _record(self, grip_cmd: float) -> None:
+        T = self.sim.tcp_pose(self.arm)
+        closed = grip_cmd < CLOSED_BELOW
+        if closed and self._grasp_pose is None:
+            self._grasp_pose = T
+        self._tcp.append(T)
+        self._closed.append(closed)
+        self._objects.append(self.sim.object_pose())
+
+    def _object_off_table(self) -> bool:
+        p = self.sim.object_pose()[:3, 3]
+        hx, hy = TABLE_SIZE[0] / 2 + 0.05, TABLE_SIZE[1] / 2 + 0.05
+        off_xy = abs(p[0] - TABLE_CENTER[0]) > hx or abs(p[1] - TABLE_CENTER[1]) > hy
+        return bool(p[2] < TABLE_TOP_Z - 0.05 or off_xy)
+
+    def _at_target(self) -> bool:
+        d = np.linalg.norm(self.sim.object_pose()[:3, 3] - self.episode.arrays["object_pose_end"][:3, 3])
+        return bool(d <= SR_FRACTION * TABLE_WIDTH)
+
+    def trajectory(self) -> dict[str, np.ndarray]:
+        """What was executed so far, at control rate: TCP poses, closed flags, object poses."""
+        return {
+            "tcp_poses": np.array(self._tcp).reshape(-1, 4, 4),
+            "closed": np.array(self._closed, dtype=bool),
+            "object_poses": np.array(self._objects).reshape(-1, 4, 4),
+        }
+
+    def manipulation_tcp_positions(self) -> np.ndarray:
+        """Executed TCP positions from the first close to the last release."""
+        closed = np.array(self._closed, dtype=bool)
+        if not closed.any():
+            return np.zeros((0, 3))
+        idx = np.flatnonzero(closed)
+        return np.array(self._tcp)[idx[0] : idx[-1] + 1, :3, 3]
+
+    def episode_metrics(self, planned_grasp_pose: np.ndarray | None = None) -> dict[str, Any]:
+        m = score_episode(
+            self.episode,
+            final_object_pose=self.sim.object_pose(),
+            executed_tcp_positions=self.manipulation_tcp_positions(),
+            executed_grasp_pose=self._grasp_pose,
+            planned_grasp_pose=planned_grasp_pose,
+        )
+        m["ik_failures"] = self._ik_failures
+        m["steps"] = self._steps
+        return m

@@ -1,0 +1,6 @@
+"""Episodes, datasets, the synthetic generator and importers."""
+
+from h2g_bench.data.io import Dataset, load_episode, save_episode
+from h2g_bench.data.schema import DatasetError, Demo, Episode, validate_episode
+
+__all__ = ["Dataset", "DatasetError", "Demo", "Episode", "load_episode", "save_episode", "validate_episode"]

@@ -1,0 +1,586 @@
+"""H2G-Synth: paired hand / UMI demonstrations generated the way the paper's dataset was collected.
+
+Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset"):
+
+1. Start: a stable resting pose of the object (trimesh) at a random yaw and table position.
+2. Grasp: an antipodal, collision-free grasp reachable by one R1 Lite arm, approaching from above
+   or from the side; the demonstrator's hand is placed on the same contact region by optimisation
+   (:mod:`h2g_bench.data.grasp_synthesis`), and the UMI grasp is then moved onto the hand's contact
+   centre — the operator imitates the hand's contact area and grasp orientation.
+3. Motion: in-plane rotation, vertical flip (another resting pose) or a plain transfer; lift,
+   carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.data.motion`). The
+   object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
+   within the robot's reach, only motions whose gripper poses the robot can follow are kept.
+4. Paired UMI execution: its own pace (time warp), small smooth path and orientation deviations
+   that vanish where the object rests (the paper keeps pairs whose start and end object poses agree).
+5. Pair filter: trajectory similarity of UMI TCP vs hand contact centre ≥ 0.9 (metric of
+   :mod:`h2g_bench.metrics`).
+6. Observations (:mod:`h2g_bench.data.observe`): estimator-noised hand, 2-D object tracks, contact
+   maps from the observed hand.
+7. Physical validation: the paired UMI trajectory is replayed on the simulated robot (the oracle).
+
+Everything is drawn from seeds derived from (base seed, object id, attempt), so the output does
+not depend on the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from h2g_bench.data.grasp_synthesis import HandGrasp, choose_grasp_type, place_hand
+from h2g_bench.data.hand import HandModel, HandPose, open_pose
+from h2g_bench.data.motion import FPS, deviate_poses, min_jerk, object_path, resample_poses, time_warp
+from h2g_bench.data.observe import (
+    MIN_ADULT_SCALE,
+    EstimatorNoise,
+    contact_map,
+    hand_contact_centre,
+    observe_hand,
+    occlusion_fraction,
+    track_points,
+)
+from h2g_bench.data.schema import Episode
+from h2g_bench.geometry import (
+    axis_angle_to_matrix,
+    geodesic_angle,
+    interpolate_pose,
+    invert_pose,
+    make_pose,
+    normalize,
+    rot_z,
+    transform_points,
+)
+from h2g_bench.grasping import Grasp, gripper_points, sample_antipodal
+from h2g_bench.grippers import G1, UMI
+from h2g_bench.metrics import trajectory_similarity
+from h2g_bench.sdf import GridSDF
+from h2g_bench.sim.cameras import CAMERAS
+from h2g_bench.sim.kinematics import arm_kinematics
+from h2g_bench.sim.robot import ARMS
+from h2g_bench.sim.scene_constants import TABLE_TOP_Z
+
+TABLE_CLEARANCE = 0.002  # m between the lowest finger point and the table top
+
+
+def derive_seed(*parts: Any) -> int:
+    h = hashlib.sha256(":".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(h[:8], "little") & ((1 << 63) - 1)
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Parameters of the generator; all are recorded in dataset.json."""
+
+    object_points: int = 1024
+    hand_points: int = 778
+    track_points: int = 48
+    similarity_threshold: float = 0.9
+    # UMI deviation model, calibrated so that retained pairs have mean similarity ≈ 0.957
+    # (paper); see benchmarks/generation.py for the measurement.
+    umi_sigma_pos: float = 0.0035
+    umi_sigma_rot_deg: float = 3.5
+    umi_speed_range: tuple[float, float] = (0.85, 1.2)
+    slip_max_mm: float = 2.0
+    slip_max_deg: float = 2.0
+    workspace_x: tuple[float, float] = (0.36, 0.54)
+    workspace_y: tuple[float, float] = (-0.26, 0.26)
+    motion_mix: dict[str, float] = field(default_factory=lambda: {"flip": 0.40, "in_plane": 0.45, "transfer": 0.15})
+    max_attempts_per_episode: int = 6
+    task_tries: int = 4  # start poses tried per attempt
+    max_centre_offset: float = 0.012  # m between the hand's contact centre and the UMI TCP
+
+    def to_json(self) -> dict[str, Any]:
+        from dataclasses import asdict
+
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Demonstrator:
+    id: str
+    group: str
+    hand_length: float
+    side: str = "right"
+
+
+@dataclass
+class ObjectAsset:
+    """An object with everything the generator needs precomputed once."""
+
+    object_id: str
+    category: str
+    family: str
+    mesh: trimesh.Trimesh
+    sdf: GridSDF
+    points: np.ndarray
+    normals: np.ndarray
+    stable: list[np.ndarray]  # rotations that rest the object on the table
+    stable_prob: np.ndarray
+    grasps: list[Grasp]
+
+    @classmethod
+    def build(cls, object_id: str, category: str, family: str, mesh: trimesh.Trimesh, seed: int,
+              n_points: int = 1024) -> ObjectAsset:
+        rng = np.random.default_rng(seed)
+        sdf = GridSDF(mesh)
+        pts, face = trimesh.sample.sample_surface_even(mesh, n_points, seed=int(rng.integers(2**31)))
+        if len(pts) < n_points:  # even sampling can return fewer; top up uniformly
+            extra, f2 = trimesh.sample.sample_surface(mesh, n_points - len(pts), seed=int(rng.integers(2**31)))
+            pts, face = np.concatenate([pts, extra]), np.concatenate([face, f2])
+        normals = mesh.face_normals[face]
+        transforms, probs = trimesh.poses.compute_stable_poses(mesh, n_samples=1, threshold=0.0)
+        keep = [i for i in range(len(probs)) if probs[i] >= 0.05][:4] or list(range(min(1, len(probs))))
+        stable = [transforms[i][:3, :3] for i in keep] or [np.eye(3)]
+        p = np.asarray([probs[i] for i in keep] or [1.0], float)
+        grasps = sample_antipodal(mesh, rng, sdf=sdf, n_points=160, n_approach=16)
+        return cls(object_id, category, family, mesh, sdf, pts.astype(np.float64), normals, stable,
+                   p / p.sum(), grasps)
+
+    def resting_pose(self, k: int, yaw: float, xy: tuple[float, float]) -> np.ndarray:
+        R = rot_z(yaw) @ self.stable[k]
+        z = TABLE_TOP_Z - np.min((self.mesh.vertices @ R.T)[:, 2]) + 0.0005
+        return make_pose(R, [xy[0], xy[1], z])
+
+
+class Rejected(Exception):
+    """A candidate episode was discarded; the message says why (counted in the statistics)."""
+
+
+# ----------------------------------------------------------------------------- helpers
+def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator) -> bool:
+    """IK along the poses with warm starts (a path the arm can follow without jumping)."""
+    kin = arm_kinematics(arm)
+    q = None
+    for T in poses:
+        r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, max_iters=80)
+        if not r.success:
+            return False
+        q = r.q
+    return True
+
+
+def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator) -> bool:
+    kin = arm_kinematics(arm)
+    return all(kin.ik(T, None, restarts=4, rng=rng, max_iters=80).success for T in (W1, W2))
+
+
+def _gripper_outline(gripper) -> tuple[np.ndarray, np.ndarray]:
+    """Corner points of the open fingers and palm in the TCP frame, as base + |x|-scaling by width.
+
+    A point is ``base + sx * (w / 2) * e_x`` where ``sx`` is its side (±1, 0 for the palm).
+    """
+    m, th, L, d = 0.01, gripper.finger_thickness, gripper.finger_length, gripper.finger_depth
+    zs = (-(L - gripper.tcp_depth), gripper.tcp_depth)
+    base, side = [], []
+    for sx in (-1.0, 1.0):
+        for x_off in (0.0, th):
+            for y in (-d / 2, d / 2):
+                for z in zs:
+                    base.append([sx * (m + x_off), y, z])
+                    side.append(sx)
+    pz = -(L - gripper.tcp_depth) - 0.01
+    for x in (-gripper.palm_half_width, gripper.palm_half_width):
+        for y in (-0.02, 0.02):
+            base.append([x, y, pz])
+            side.append(0.0)
+    return np.array(base), np.array(side)
+
+
+_OUTLINES = [_gripper_outline(g) for g in (UMI, G1)]
+
+
+def _lowest_z(W: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Lowest world z of either gripper's outline for TCP poses W (G, 4, 4) and widths (G,)."""
+    W = np.asarray(W).reshape(-1, 4, 4)
+    width = np.asarray(width, float).reshape(-1)
+    low = np.full(len(W), np.inf)
+    for base, side in _OUTLINES:
+        pts = base[None] + (side[None, :, None] * (width[:, None, None] / 2)) * np.array([1.0, 0, 0])
+        z = np.einsum("gj,gpj->gp", W[:, 2, :3], pts) + W[:, 2, 3][:, None]
+        low = np.minimum(low, z.min(axis=1))
+    return low
+
+
+def _gripper_clear_of_table(T_world_tcp: np.ndarray, width: float) -> bool:
+    """Both grippers' fingers and palms stay above the table top (the G1 executes the UMI's TCP)."""
+    return bool(_lowest_z(T_world_tcp, np.array([width]))[0] > TABLE_TOP_Z + TABLE_CLEARANCE)
+
+
+def _approach_ok(T_world_tcp: np.ndarray) -> bool:
+    """Approach from above or the side (a person does not grasp from under the table)."""
+    return bool(T_world_tcp[2, 2] < 0.25)
+
+
+def _clear_grasps(O: np.ndarray, grasps: list[Grasp], max_shift: float = 0.03) -> list[Grasp]:
+    """The grasps usable at object pose O: approach from above or the side, table cleared.
+
+    A grasp whose fingertips would touch the table is backed off along its approach axis (up to
+    ``max_shift``), so the contacts sit deeper on the pads, as when a person grasps a low object
+    with the fingertips just above the table.
+    """
+    if not grasps:
+        return []
+    T = np.stack([g.T_obj_tcp for g in grasps])
+    W = O[None] @ T
+    w = np.array([g.width for g in grasps])
+    zc = W[:, 2, 2]
+    low = _lowest_z(W, w)
+    need = TABLE_TOP_Z + TABLE_CLEARANCE + 1e-4 - low
+    # backing off by s along −z_tcp raises every point by −s·zc (zc < 0 when approaching downward)
+    shift = np.where(need <= 0, 0.0, np.where(zc < -1e-3, need / np.maximum(-zc, 1e-3), np.inf))
+    ok = (zc < 0.25) & (shift <= max_shift)
+    out = []
+    for i in np.flatnonzero(ok):
+        g = grasps[i]
+        if shift[i] > 0:
+            g = Grasp(g.T_obj_tcp @ make_pose(None, [0.0, 0.0, -float(shift[i])]), g.width, g.contacts,
+                      g.normals, g.quality)
+        out.append(g)
+    return out
+
+
+def _pregrasp(T: np.ndarray, d: float = 0.10) -> np.ndarray:
+    return T @ make_pose(None, [0, 0, -d])
+
+
+def _snap_grasp_to_contact(obj: ObjectAsset, grasp: Grasp, target: np.ndarray, mu: float = 0.15) -> Grasp:
+    """Move the grasp (within its y–z plane) toward the hand's contact centre, keeping it antipodal."""
+    T = grasp.T_obj_tcp
+    x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
+    d = target - T[:3, 3]
+    shift = np.dot(d, y) * y + np.dot(d, z) * z
+    if np.linalg.norm(shift) > 0.015:
+        shift *= 0.015 / np.linalg.norm(shift)
+    fingers, palm = gripper_points(grasp.width)
+    for frac in (1.0, 0.6, 0.3):
+        c = T[:3, 3] + frac * shift
+        locs, _, tri = obj.mesh.ray.intersects_location(np.stack([c, c]), np.stack([-x, x]), multiple_hits=True)
+        if len(locs) < 2:
+            continue
+        s = (locs - c) @ x
+        left = np.flatnonzero(s < 0)
+        right = np.flatnonzero(s > 0)
+        if not len(left) or not len(right):
+            continue
+        li = left[np.argmin(-s[left])]
+        ri = right[np.argmin(s[right])]
+        p1, p2 = locs[li], locs[ri]
+        n1, n2 = obj.mesh.face_normals[tri[li]], obj.mesh.face_normals[tri[ri]]
+        w = float(np.linalg.norm(p2 - p1))
+        if w > UMI.max_width - 0.004 or w < 0.008:
+            continue
+        cone = np.arctan(mu)
+        if np.arccos(np.clip(np.dot(-n1, x), -1, 1)) > cone or np.arccos(np.clip(np.dot(n2, x), -1, 1)) > cone:
+            continue
+        Tn = T.copy()
+        Tn[:3, 3] = 0.5 * (p1 + p2)
+        f2, p2s = gripper_points(w)
+        if np.min(obj.sdf(transform_points(Tn, f2))) < 0.001 or np.min(obj.sdf(transform_points(Tn, p2s))) < 0.004:
+            continue
+        return Grasp(Tn, w, np.stack([p1, p2]), np.stack([n1, n2]), grasp.quality)
+    return grasp
+
+
+# ----------------------------------------------------------------------------- episode
+@dataclass
+class _Task:
+    O1: np.ndarray
+    O2: np.ndarray
+    t_obj: np.ndarray
+    O_path: np.ndarray
+    W_path: np.ndarray
+    arm: str
+    grasp: Grasp
+    hand_grasp: HandGrasp
+    contact_obj: np.ndarray
+    kind: str
+
+
+def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
+               cfg: GeneratorConfig) -> _Task:
+    """Start pose, grasp, hand placement and a reachable motion of the requested kind."""
+    # -- start pose and grasp ------------------------------------------------------------
+    k1 = int(rng.choice(len(obj.stable), p=obj.stable_prob))
+    xy1 = (rng.uniform(*cfg.workspace_x), rng.uniform(*cfg.workspace_y))
+    O1 = obj.resting_pose(k1, rng.uniform(0, 2 * np.pi), xy1)
+    feasible = _clear_grasps(O1, obj.grasps)
+    if not feasible:
+        raise Rejected("no grasp approachable from above or the side at the start pose")
+    arm = "left" if xy1[1] >= 0 else "right"
+    # grasps the robot can reach at the start (a demonstrator imitating within the robot's reach)
+    reachable: list[Grasp] = []
+    for gi in rng.permutation(len(feasible))[:40]:
+        W = O1 @ feasible[gi].T_obj_tcp
+        if any(_reachable(a, [W, _pregrasp(W)], rng) for a in (arm, *[x for x in ARMS if x != arm])):
+            reachable.append(feasible[gi])
+            if len(reachable) == 4:
+                break
+    if not reachable:
+        raise Rejected("no grasp reachable by either arm at the start pose")
+    # -- hand on the same contact region; then the UMI imitates the hand's contact centre ----
+    hg: HandGrasp | None = None
+    for grasp in reachable:
+        gtype = choose_grasp_type(grasp.width, mass, rng)
+        hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points)
+        if hg is None:
+            continue
+        hand_pts_obj = transform_points(hg.T_obj_hand, hand.points(hg.pose))
+        c_obj = hand_contact_centre(hand_pts_obj, obj.points)
+        if c_obj is None:
+            hg = None
+            continue
+        snapped = _clear_grasps(O1, [_snap_grasp_to_contact(obj, grasp, c_obj)])
+        grasp = snapped[0] if snapped else grasp
+        W1 = O1 @ grasp.T_obj_tcp
+        # the operator's imitation is only as close as the two grasps' centres: pairs whose
+        # centres differ by more than this cannot pass the similarity filter, so stop early
+        if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset:
+            break
+        hg = None
+    if hg is None:
+        raise Rejected("hand placement failed")
+
+    # -- end pose: flip, in-plane rotation or transfer ------------------------------------
+    others = [k for k in range(len(obj.stable)) if k != k1]
+    if kind == "flip" and not others:
+        kind = "in_plane"
+    dist = rng.uniform(0.08, 0.24)
+    direction = rng.uniform(0, 2 * np.pi)
+    xy2 = (float(np.clip(xy1[0] + dist * np.cos(direction), *cfg.workspace_x)),
+           float(np.clip(xy1[1] + dist * np.sin(direction), *cfg.workspace_y)))
+    candidates = []
+    if kind == "flip":
+        k2 = int(rng.choice(others))
+        for yaw in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+            candidates.append(obj.resting_pose(k2, yaw, xy2))
+    elif kind == "in_plane":
+        for mag in rng.uniform(np.radians(45), np.radians(180), 8) * rng.choice([-1.0, 1.0], 8):
+            O2 = obj.resting_pose(k1, 0.0, xy2)
+            O2[:3, :3] = rot_z(mag) @ O1[:3, :3]
+            candidates.append(O2)
+    else:
+        for mag in rng.uniform(-np.radians(30), np.radians(30), 6):
+            O2 = obj.resting_pose(k1, 0.0, xy2)
+            O2[:3, :3] = rot_z(mag) @ O1[:3, :3]
+            candidates.append(O2)
+    if kind == "flip":  # of the yaws that realise the flip, a person picks the least awkward wrist motion
+        candidates.sort(key=lambda O2: float(geodesic_angle(W1[:3, :3], (O2 @ grasp.T_obj_tcp)[:3, :3])))
+    lift = rng.uniform(0.09, 0.15)
+    marker_h = rng.uniform(0.02, 0.08)
+    durations = (rng.uniform(0.5, 0.8), rng.uniform(1.6, 2.8), rng.uniform(0.5, 0.8))
+    chosen = None
+    for O2 in candidates[:6]:
+        W2 = O2 @ grasp.T_obj_tcp
+        if not (_approach_ok(W2) and _gripper_clear_of_table(W2, grasp.width)):
+            continue
+        arms = [a for a in (arm, *[x for x in ARMS if x != arm]) if _endpoints_reachable(a, W1, W2, rng)]
+        if not arms:
+            continue
+        mid = 0.5 * (O1[:3, 3] + O2[:3, 3])
+        marker = mid + [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), lift + marker_h]
+        t_obj, O_path = object_path(O1, O2, rng, lift=lift, marker=marker, durations=durations)
+        W_path = O_path @ grasp.T_obj_tcp
+        checks = [_pregrasp(W1), *W_path[:: max(1, len(W_path) // 8)], W_path[-1], _pregrasp(W2, 0.08)]
+        if min(p[2, 3] for p in W_path) < TABLE_TOP_Z + 0.01:
+            continue
+        for a in arms:
+            if _reachable(a, checks, rng):
+                chosen = (O2, t_obj, O_path, W_path, a)
+                break
+        if chosen:
+            break
+    if chosen is None:
+        raise Rejected(f"no reachable {kind} motion")
+    O2, t_obj, O_path, W_path, arm = chosen
+    return _Task(O1, O2, t_obj, O_path, W_path, arm, grasp, hg, c_obj, kind)
+
+
+
+def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episode_id: str, seed: int,
+                     cfg: GeneratorConfig) -> Episode:
+    """One paired episode, or :class:`Rejected` with the reason."""
+    rng = np.random.default_rng(seed)
+    if not obj.grasps:
+        raise Rejected("no antipodal grasp on this object")
+    hand = HandModel(demo.hand_length, demo.side, cfg.hand_points, seed=derive_seed(seed, "hand"))
+    mass = float(obj.mesh.volume * 1000.0)
+
+    kinds = list(cfg.motion_mix)
+    kind = kinds[int(rng.choice(len(kinds), p=np.array([cfg.motion_mix[k] for k in kinds])))]
+    task, reason = None, ""
+    for _ in range(cfg.task_tries):
+        try:
+            task = _plan_task(obj, hand, kind, mass, rng, cfg)
+            break
+        except Rejected as e:
+            reason = str(e)
+    if task is None:
+        raise Rejected(reason)
+    O1, O2, t_obj, O_path = task.O1, task.O2, task.t_obj, task.O_path
+    arm, grasp, hg, c_obj, kind = task.arm, task.grasp, task.hand_grasp, task.contact_obj, task.kind
+    W1 = O1 @ grasp.T_obj_tcp
+
+    # -- the human demonstration ----------------------------------------------------------
+    n_m = len(O_path)
+    slip_p = np.linspace(0, 1, n_m)[:, None] * rng.normal(size=3) * cfg.slip_max_mm / 1000 / np.sqrt(3)
+    slip_r = np.linspace(0, 1, n_m)[:, None] * rng.normal(size=3) * np.radians(cfg.slip_max_deg) / np.sqrt(3)
+    # the object slips in the hand: hand pose = object pose · (slip⁻¹) · T_obj_hand
+    H_manip = np.stack([
+        O_path[i] @ invert_pose(make_pose(axis_angle_to_matrix(slip_r[i]), slip_p[i])) @ hg.T_obj_hand
+        for i in range(n_m)
+    ])
+    t_reach, t_release, t_retreat = rng.uniform(0.7, 1.0), 0.3, rng.uniform(0.5, 0.7)
+    n_reach = int(round(t_reach * FPS))
+    n_rel = int(round(t_release * FPS))
+    n_ret = int(round(t_retreat * FPS))
+    H0 = H_manip[0]
+    palm_dir = -H0[:3, 2]  # palm normal (−z of the hand frame) in the world
+    reach_start = H0.copy()
+    reach_start[:3, 3] = H0[:3, 3] - 0.18 * normalize(palm_dir) + [0, 0, 0.12]
+    reach_start[:3, :3] = axis_angle_to_matrix(rng.normal(size=3) * 0.15) @ H0[:3, :3]
+    open_p = open_pose(hg.grasp_type)
+    frames_pose: list[np.ndarray] = []
+    frames_art: list[HandPose] = []
+    for i in range(n_reach):
+        s = float(min_jerk(np.array((i + 1) / n_reach)))
+        frames_pose.append(interpolate_pose(reach_start, H0, s))
+        close = float(np.clip((s - 0.75) / 0.25, 0, 1))  # fingers close from ~75 % of the reach
+        frames_art.append(HandPose.interpolate(open_p, hg.pose, close))
+    hand_grasp_index = len(frames_pose)
+    for i in range(n_m):
+        frames_pose.append(H_manip[i])
+        frames_art.append(hg.pose)
+    hand_release_index = len(frames_pose) - 1
+    Hn = H_manip[-1]
+    retreat_end = Hn.copy()
+    retreat_end[:3, 3] = Hn[:3, 3] - 0.15 * normalize(-Hn[:3, 2]) + [0, 0, 0.10]
+    for i in range(n_rel):
+        frames_pose.append(Hn)
+        frames_art.append(HandPose.interpolate(hg.pose, open_p, (i + 1) / n_rel))
+    for i in range(n_ret):
+        s = float(min_jerk(np.array((i + 1) / n_ret)))
+        frames_pose.append(interpolate_pose(Hn, retreat_end, s))
+        frames_art.append(open_p)
+    N_h = len(frames_pose)
+    wrist = np.stack(frames_pose)
+    t_hand = np.arange(N_h) / FPS
+    obj_poses = np.concatenate([np.repeat(O1[None], n_reach, 0), O_path, np.repeat(O2[None], n_rel + n_ret, 0)])
+    true_pts = np.stack([transform_points(wrist[i], hand.points(frames_art[i])) for i in range(N_h)])
+    true_kp = np.stack([transform_points(wrist[i], hand.joints(frames_art[i])) for i in range(N_h)])
+    c_hand_local = transform_points(invert_pose(hg.T_obj_hand), c_obj[None])[0]  # contact centre in the hand frame
+    contact_centre = transform_points(wrist, np.repeat(c_hand_local[None, None], N_h, 0))[:, 0]
+
+    # -- the paired UMI execution ---------------------------------------------------------
+    speed = rng.uniform(*cfg.umi_speed_range)
+    t_umi_manip = time_warp(t_obj, rng, speed)
+    n_umi = int(np.floor(t_umi_manip[-1] * FPS)) + 1
+    t_grid = np.arange(n_umi) / FPS
+    # resample the object path onto the UMI operator's clock: object pose at UMI time τ
+    O_umi = resample_poses(t_umi_manip, O_path, t_grid)
+    W_umi = deviate_poses(O_umi @ grasp.T_obj_tcp, rng, cfg.umi_sigma_pos, cfg.umi_sigma_rot_deg)
+    W_umi[-1] = O2 @ grasp.T_obj_tcp  # placement agrees with the hand demo (the paper's pair filter)
+    W_umi[0] = W1
+    n_app, n_back = 5, 5
+    approach = np.stack([_pregrasp(W1, 0.08 * (1 - (i + 1) / n_app)) for i in range(n_app)])
+    back = np.stack([_pregrasp(W_umi[-1], 0.08 * (i + 1) / n_back) for i in range(n_back)])
+    G = np.concatenate([approach[:-1], W_umi, back])
+    grasp_index = n_app - 1
+    release_index = grasp_index + len(W_umi) - 1
+    t_g = np.arange(len(G)) / FPS
+    width = np.concatenate([np.full(n_app - 1, UMI.max_width), np.full(len(W_umi), grasp.width),
+                            np.full(n_back, UMI.max_width)])
+
+    sim_ts = trajectory_similarity(W_umi[:, :3, 3], contact_centre[hand_grasp_index : hand_release_index + 1])
+    if sim_ts < cfg.similarity_threshold:
+        raise Rejected(f"pair similarity {sim_ts:.3f} below {cfg.similarity_threshold}")
+
+    # -- observations -----------------------------------------------------------------------
+    cam = CAMERAS[viewpoint]
+    K, T_wc = cam.K(), cam.T_world_cam()
+    obj_pts_world = np.stack([transform_points(obj_poses[i], obj.points[::8]) for i in range(N_h)])
+    occl = np.array([occlusion_fraction(true_kp[i], obj_pts_world[i], K, T_wc) for i in range(N_h)])
+    scale_ratio = 1.0
+    if hand.scale < MIN_ADULT_SCALE:  # estimator trained on adult MANO shapes
+        scale_ratio = MIN_ADULT_SCALE / hand.scale
+    point_joint = _point_joint_map(hand, frames_art[hand_grasp_index])
+    obs_pts, obs_kp, valid = observe_hand(true_pts, true_kp, point_joint, wrist, occl, T_wc,
+                                          np.random.default_rng(derive_seed(seed, "estimator")),
+                                          EstimatorNoise(), scale_ratio)
+    track_ids = np.sort(np.random.default_rng(derive_seed(seed, "tracks")).choice(
+        len(obj.points), cfg.track_points, replace=False))
+    tracks, vis = track_points(obj.points, obj.normals, track_ids, obj_poses, true_pts, K, T_wc,
+                               np.random.default_rng(derive_seed(seed, "tracker")))
+    cm_start = contact_map(transform_points(O1, obj.points), obs_pts[hand_grasp_index])
+    cm_end = contact_map(transform_points(O2, obj.points), obs_pts[hand_release_index])
+
+    rot_total = float(np.degrees(geodesic_angle(O1[:3, :3], O2[:3, :3])))
+    rot_path = float(np.degrees(np.sum(geodesic_angle(O_path[:-1, :3, :3], O_path[1:, :3, :3]))))
+    arrays = {
+        "object_points": obj.points.astype(np.float32),
+        "object_normals": obj.normals.astype(np.float32),
+        "object_pose_start": O1,
+        "object_pose_end": O2,
+        "hand_timestamps": t_hand,
+        "hand_points": obs_pts.astype(np.float16),
+        "hand_keypoints": obs_kp.astype(np.float32),
+        "hand_valid": valid,
+        "camera_K": K,
+        "camera_T_world_cam": T_wc,
+        "camera_image_size": np.array([cam.width, cam.height], dtype=np.int32),
+        "object_track_ids": track_ids.astype(np.int32),
+        "object_tracks_2d": tracks.astype(np.float32),
+        "track_visibility": vis,
+        "contact_map_start": cm_start.astype(np.float32),
+        "contact_map_end": cm_end.astype(np.float32),
+        "gripper_timestamps": t_g,
+        "gripper_poses": G,
+        "gripper_width": width,
+    }
+    truth = {
+        "hand_keypoints": true_kp.astype(np.float32),
+        "wrist_poses": wrist,
+        "hand_contact_centre": contact_centre,
+        "object_poses": obj_poses,
+    }
+    attrs = {
+        "episode_id": episode_id,
+        "object_id": obj.object_id,
+        "category": obj.category,
+        "hand_side": demo.side,
+        "demonstrator": demo.group,
+        "demonstrator_id": demo.id,
+        "hand_scale": float(hand.scale),
+        "viewpoint": viewpoint,
+        "hand_grasp_index": int(hand_grasp_index),
+        "hand_release_index": int(hand_release_index),
+        "grasp_index": int(grasp_index),
+        "release_index": int(release_index),
+        "grasp_type": hg.grasp_type,
+        "pair_similarity": float(sim_ts),
+    }
+    extra = {
+        "motion": kind,
+        "rotation_deg": rot_total,
+        "rotation_path_deg": rot_path,
+        "arm_hint": arm,
+        "family": obj.family,
+        "mass_kg": mass,
+        "grasp_width": float(grasp.width),
+        "seed": int(seed),
+        "occlusion_mean": float(occl.mean()),
+        "fingers_touching": list(hg.touching),
+    }
+    return Episode(arrays=arrays, truth=truth, attrs=attrs, extra=extra)
+
+
+def _point_joint_map(hand: HandModel, pose) -> np.ndarray:
+    """Each surface point → the nearest joint (so estimator noise moves skin with its bone)."""
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(hand.joints(pose)).query(hand.points(pose))
+    return idx

@@ -1,0 +1,240 @@
+"""A parametric articulated human hand with the 21 MANO-order joints.
+
+Skeleton: bone (joint-to-joint) lengths from Buryanov & Kotiuk 2010 (adult radiographs), scaled
+isotropically to the demonstrator's hand length (ANSUR II adults; Snyder 1977 children — the
+reference notes that proportions barely change with age). Joint limits are the AAOS norms
+(MCP 0–90° flexion, PIP 0–100°, DIP 0–90°, ±20° abduction; thumb CMC/MCP/IP).
+
+Frame (right hand): origin at the wrist; x distal (toward the middle finger), y radial (toward
+the thumb), z dorsal — the palm faces −z. A left hand is the mirror image (y ↦ −y of every point),
+built from the same parameters.
+
+The surface is a set of points rigidly attached to the bones (capsules around the phalanges and
+metacarpals, a box for the palm); a posed hand's points come from the same forward kinematics as
+its joints, so points and joints always agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from h2g_bench.geometry import axis_angle_to_matrix, rot_x, rot_y, rot_z
+
+ADULT_REF_LENGTH = 0.193  # m, ANSUR II male mean hand length, the scale of the bone table below
+
+# Per finger: MCP position in the hand frame (m, at the reference length) and phalanx lengths.
+FINGERS = {
+    "index": ((0.098, 0.026, 0.0), (0.0398, 0.0224, 0.0158)),
+    "middle": ((0.104, 0.006, 0.0), (0.0446, 0.0263, 0.0174)),
+    "ring": ((0.097, -0.014, 0.0), (0.0414, 0.0257, 0.0173)),
+    "pinky": ((0.088, -0.032, 0.0), (0.0327, 0.0181, 0.0160)),
+}
+THUMB_CMC = (0.028, 0.022, -0.010)
+THUMB_LENGTHS = (0.0462, 0.0316, 0.0217)
+BONE_RADIUS = {"prox": 0.0095, "mid": 0.0085, "dist": 0.0075, "thumb": 0.0105}
+
+# AAOS joint limits (radians): flexion ranges and abduction
+MCP_FLEX = (np.radians(-20), np.radians(90))
+PIP_FLEX = (0.0, np.radians(100))
+DIP_FLEX = (0.0, np.radians(90))
+
+_THUMB_BASE = rot_z(np.radians(50)) @ rot_x(np.radians(-70))
+
+# MANO joint order used across the package (h2g_bench.data.schema.MANO_JOINT_NAMES)
+_ORDER = ["wrist",
+          "index1", "index2", "index3", "middle1", "middle2", "middle3",
+          "pinky1", "pinky2", "pinky3", "ring1", "ring2", "ring3",
+          "thumb1", "thumb2", "thumb3",
+          "thumb_tip", "index_tip", "middle_tip", "ring_tip", "pinky_tip"]
+FINGER_ORDER = ("thumb", "index", "middle", "ring", "pinky")
+
+
+@dataclass
+class HandPose:
+    """Articulation: per finger (flex MCP/CMC, flex PIP/MCP, flex DIP/IP, abduction)."""
+
+    angles: dict[str, np.ndarray]
+
+    @staticmethod
+    def interpolate(a: HandPose, b: HandPose, s: float) -> HandPose:
+        return HandPose({k: (1 - s) * a.angles[k] + s * b.angles[k] for k in a.angles})
+
+
+# Grasp pre-shapes (open) and fully closed targets per finger: [flex1, flex2, flex3, abduction].
+# Opposing fingers are those that press against the object opposite the thumb.
+GRASP_TYPES = {
+    "pinch": {"opposing": ("index",), "open": {"index": (0.35, 0.35, 0.15, 0.0), "thumb": (0.5, 0.2, 0.1, 0.0)},
+              "idle_curl": 0.55},
+    "tripod": {"opposing": ("index", "middle"), "open": {"index": (0.35, 0.35, 0.15, 0.05),
+                                                        "middle": (0.35, 0.35, 0.15, -0.05),
+                                                        "thumb": (0.5, 0.2, 0.1, 0.0)}, "idle_curl": 0.5},
+    "lateral": {"opposing": ("index",), "open": {"index": (0.6, 0.9, 0.5, 0.0), "thumb": (0.1, 0.1, 0.1, 0.0)},
+                "idle_curl": 0.7},
+    "spherical": {"opposing": ("index", "middle", "ring", "pinky"),
+                  "open": {"index": (0.2, 0.2, 0.1, 0.2), "middle": (0.2, 0.2, 0.1, 0.0),
+                           "ring": (0.2, 0.2, 0.1, -0.15), "pinky": (0.2, 0.2, 0.1, -0.3),
+                           "thumb": (0.6, 0.2, 0.1, 0.0)}, "idle_curl": 0.0},
+    "power": {"opposing": ("index", "middle", "ring", "pinky"),
+              "open": {"index": (0.25, 0.3, 0.1, 0.0), "middle": (0.25, 0.3, 0.1, 0.0),
+                       "ring": (0.25, 0.3, 0.1, 0.0), "pinky": (0.25, 0.3, 0.1, 0.0),
+                       "thumb": (0.7, 0.1, 0.1, 0.0)}, "idle_curl": 0.0},
+}
+CLOSED = {"index": (1.45, 1.6, 1.2, 0.0), "middle": (1.45, 1.6, 1.2, 0.0), "ring": (1.45, 1.6, 1.2, 0.0),
+          "pinky": (1.45, 1.6, 1.2, 0.0), "thumb": (1.2, 0.9, 1.1, 0.0)}
+
+
+def open_pose(grasp_type: str) -> HandPose:
+    spec = GRASP_TYPES[grasp_type]
+    angles = {}
+    for f in FINGER_ORDER:
+        if f in spec["open"]:
+            angles[f] = np.array(spec["open"][f], float)
+        else:  # fingers not used in the grasp rest partly curled, as people hold them
+            c = spec["idle_curl"]
+            angles[f] = (1 - c) * np.array([0.2, 0.2, 0.1, 0.0]) + c * np.array(CLOSED[f])
+    return HandPose(angles)
+
+
+def close_toward(pose: HandPose, finger: str, c: float) -> np.ndarray:
+    """Angles of ``finger`` a fraction c ∈ [0, 1] of the way from ``pose`` to fully closed."""
+    a = pose.angles[finger]
+    b = np.array(CLOSED[finger], float)
+    b[3] = a[3]
+    return (1 - c) * a + c * b
+
+
+class HandModel:
+    """One demonstrator's hand: skeleton scaled to ``length`` and a fixed surface sampling."""
+
+    def __init__(self, length: float, side: str = "right", n_points: int = 778, seed: int = 0):
+        if side not in ("right", "left"):
+            raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+        self.length = float(length)
+        self.scale = self.length / ADULT_REF_LENGTH
+        self.side = side
+        self.n_points = int(n_points)
+        self._build_surface(np.random.default_rng(seed))
+
+    # ------------------------------------------------------------------------------ FK
+    def _chains(self, pose: HandPose):
+        """Per finger: ([(origin, R, length) per bone], tip), right-hand frame, metres."""
+        s = self.scale
+        out = {}
+        for f, (mcp, lengths) in FINGERS.items():
+            fl, f2, f3, ab = (float(v) for v in pose.angles[f])
+            fl = min(max(fl, MCP_FLEX[0]), MCP_FLEX[1])
+            f2 = min(max(f2, PIP_FLEX[0]), PIP_FLEX[1])
+            f3 = min(max(f3, DIP_FLEX[0]), DIP_FLEX[1])
+            ab = min(max(ab, -0.35), 0.35)
+            R = rot_z(ab) @ rot_y(fl)
+            p = np.array(mcp) * s
+            bones = []
+            for L, ang in zip(lengths, (0.0, f2, f3)):
+                if ang:
+                    R = R @ rot_y(ang)
+                bones.append((p, R, L * s))
+                p = p + R[:, 0] * (L * s)
+            out[f] = (bones, p)
+        # thumb: rests pointing radially-distally, rotated toward the palm (opposition)
+        t1, t2, t3, _ = (float(v) for v in pose.angles["thumb"])
+        R = _THUMB_BASE @ rot_y(min(max(t1, -0.2), 1.3) * 0.9)
+        p = np.array(THUMB_CMC) * s
+        bones = []
+        for L, ang in zip(THUMB_LENGTHS, (0.0, min(max(t2, -0.2), 1.0), min(max(t3, -0.3), 1.4))):
+            if ang:
+                R = R @ rot_y(ang)
+            bones.append((p, R, L * s))
+            p = p + R[:, 0] * (L * s)
+        out["thumb"] = (bones, p)
+        return out
+
+    def _mirror(self, p: np.ndarray) -> np.ndarray:
+        if self.side == "left":
+            p = p.copy()
+            p[..., 1] *= -1
+        return p
+
+    def joints(self, pose: HandPose) -> np.ndarray:
+        """(21, 3) joints in the hand frame, MANO order."""
+        return self.joints_and_points(pose, points=False)[0]
+
+    def points(self, pose: HandPose, finger: str | None = None) -> np.ndarray:
+        """Surface points (n_points, 3) in the hand frame (or only those of one finger)."""
+        return self.joints_and_points(pose, finger=finger)[1]
+
+    def joints_and_points(self, pose: HandPose, finger: str | None = None, points: bool = True):
+        """Both from one forward-kinematics pass (the optimiser's hot path)."""
+        ch = self._chains(pose)
+        named = {"wrist": np.zeros(3)}
+        for f in ("index", "middle", "ring", "pinky", "thumb"):
+            bones, tip = ch[f]
+            for i, (o, _R, _L) in enumerate(bones):
+                named[f"{f}{i + 1}"] = o
+            named[f"{f}_tip"] = tip
+        J = self._mirror(np.stack([named[n] for n in _ORDER]))
+        if not points:
+            return J, None
+        if finger is None:
+            out = np.empty((self.n_points, 3))
+            out[self._palm_idx] = self._local[self._palm_idx]
+            groups = self._groups
+        else:
+            fi = FINGER_ORDER.index(finger)
+            groups = {k: v for k, v in self._groups.items() if k[0] == fi}
+            out = np.empty((self.n_points, 3))
+        for (fi, b), idx in groups.items():
+            o, R, _L = ch[FINGER_ORDER[fi]][0][b]
+            out[idx] = self._local[idx] @ R.T + o
+        if finger is not None:
+            out = out[self._finger_of == FINGER_ORDER.index(finger)]
+        return J, self._mirror(out)
+
+    def finger_mask(self, finger: str) -> np.ndarray:
+        return self._finger_of == FINGER_ORDER.index(finger)
+
+    # ------------------------------------------------------------------------------ surface
+    def _build_surface(self, rng: np.random.Generator) -> None:
+        s = self.scale
+        ref = self._chains(open_pose("spherical"))
+        items = []  # (finger idx, bone idx, length, radius)
+        for f_idx, f in enumerate(FINGER_ORDER):
+            bones, _ = ref[f]
+            for b, (_o, _R, L) in enumerate(bones):
+                r = BONE_RADIUS["thumb" if f == "thumb" else ("prox", "mid", "dist")[b]] * s
+                items.append((f_idx, b, L, r))
+        palm_dims = np.array([0.095, 0.075, 0.026]) * s
+        palm_area = 2 * (palm_dims[0] * palm_dims[1] + palm_dims[0] * palm_dims[2] + palm_dims[1] * palm_dims[2])
+        areas = np.array([2 * np.pi * r * L + 2 * np.pi * r * r for _, _, L, r in items] + [palm_area])
+        counts = np.floor(areas / areas.sum() * self.n_points).astype(int)
+        counts[-1] += self.n_points - counts.sum()
+        local, finger_of, bone_of = [], [], []
+        for (f_idx, b, L, r), n in zip(items, counts[:-1]):
+            t = rng.uniform(-0.15 * r / L, 1.0 + 0.6 * r / L, n) * L  # past the tip: the finger pad
+            phi = rng.uniform(0, 2 * np.pi, n)
+            rr = np.where((t > L) | (t < 0), r * np.sqrt(np.clip(1 - (np.maximum(t - L, -t) / r) ** 2, 0.05, 1)), r)
+            local.append(np.stack([t, rr * np.cos(phi), rr * np.sin(phi)], 1))
+            finger_of += [f_idx] * n
+            bone_of += [b] * n
+        n = counts[-1]
+        u = rng.uniform(-0.5, 0.5, (n, 3)) * palm_dims
+        face = rng.integers(0, 3, n)
+        u[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * palm_dims[face] / 2
+        u[:, 0] += palm_dims[0] / 2 + 0.008 * s
+        u[:, 1] -= 0.0 * s
+        local.append(u)
+        finger_of += [-1] * n
+        bone_of += [-1] * n
+        self._local = np.concatenate(local)
+        self._finger_of = np.array(finger_of)
+        self._bone_of = np.array(bone_of)
+        self._palm_idx = np.flatnonzero(self._finger_of == -1)
+        self._groups = {(fi, b): np.flatnonzero((self._finger_of == fi) & (self._bone_of == b))
+                        for fi in range(len(FINGER_ORDER)) for b in range(3)}
+
+
+def random_rotation_small(rng: np.random.Generator, max_deg: float) -> np.ndarray:
+    v = rng.normal(size=3)
+    v *= np.radians(max_deg) * rng.uniform(0, 1) / max(np.linalg.norm(v), 1e-9)
+    return axis_angle_to_matrix(v)

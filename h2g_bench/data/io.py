@@ -1,0 +1,255 @@
+"""On-disk dataset format (DESIGN §4): atomic, deterministic writes and validated reads.
+
+Layout of one dataset version::
+
+    <root>/
+      dataset.json            name, format_version, generator seed + parameters, counts, content hash
+      manifest.csv            one row per episode: ids, split, category, group, viewpoint, similarity,
+                              file path, content hash
+      episodes/<id>.npz       arrays, ``truth/<name>`` arrays and ``__attrs__`` (JSON)
+      objects/<object_id>/mesh.obj   (+ cached collision hulls under the CoACD cache)
+
+Episode files are written as zip archives with fixed timestamps, so the same content gives the
+same bytes and the dataset hash is reproducible. Every write goes to a temporary file in the same
+folder and is renamed into place, so an interrupted run never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from h2g_bench.data.schema import (
+    FORMAT_VERSION,
+    DatasetError,
+    Demo,
+    Episode,
+    validate_episode,
+)
+
+MANIFEST_COLUMNS = (
+    "episode_id", "object_id", "split", "category", "demonstrator", "demonstrator_id", "viewpoint",
+    "grasp_type", "pair_similarity", "rotation_deg", "flagged", "file", "sha256",
+)
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+# ----------------------------------------------------------------------------- atomic files
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it into place only on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+# ----------------------------------------------------------------------------- npz
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """A deterministic .npz (readable by ``np.load``): sorted members, fixed timestamps."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def episode_to_arrays(ep: Episode) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = dict(ep.arrays)
+    out.update({f"truth/{k}": v for k, v in ep.truth.items()})
+    out["__attrs__"] = np.array(json.dumps(ep.attrs, sort_keys=True))
+    out["__extra__"] = np.array(json.dumps(ep.extra, sort_keys=True))
+    return out
+
+
+def save_episode(ep: Episode, path: str | os.PathLike) -> str:
+    """Validate, write atomically, return the file's sha256."""
+    validate_episode(ep, path)
+    data = npz_bytes(episode_to_arrays(ep))
+    atomic_write_bytes(path, data)
+    return hashlib.sha256(data).hexdigest()
+
+
+def load_episode(path: str | os.PathLike, validate: bool = True) -> Episode:
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(path, None, "episode file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            raw = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise DatasetError(path, None, f"not a readable .npz file (truncated or corrupt?): {e}") from e
+    if "__attrs__" not in raw:
+        raise DatasetError(path, "__attrs__", "missing")
+    try:
+        attrs = json.loads(str(raw.pop("__attrs__")))
+        extra = json.loads(str(raw.pop("__extra__", np.array("{}"))))
+    except json.JSONDecodeError as e:
+        raise DatasetError(path, "__attrs__", f"invalid JSON: {e}") from e
+    truth = {k[len("truth/"):]: v for k, v in raw.items() if k.startswith("truth/")}
+    arrays = {k: v for k, v in raw.items() if not k.startswith("truth/")}
+    ep = Episode(arrays=arrays, truth=truth, attrs=attrs, extra=extra)
+    if validate:
+        validate_episode(ep, path)
+    return ep
+
+
+# ----------------------------------------------------------------------------- dataset
+@dataclass
+class ManifestRow:
+    values: dict[str, str]
+
+    def __getitem__(self, k: str) -> str:
+        return self.values[k]
+
+
+def write_manifest(path: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=MANIFEST_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in sorted(rows, key=lambda r: r["episode_id"]):
+        w.writerow({k: r.get(k, "") for k in MANIFEST_COLUMNS})
+    atomic_write_text(path, buf.getvalue())
+
+
+def dataset_hash(root: str | os.PathLike) -> str:
+    """sha256 over the manifest and every object mesh (episode hashes are inside the manifest)."""
+    root = Path(root)
+    h = hashlib.sha256()
+    h.update(b"manifest.csv\0" + sha256_file(root / "manifest.csv").encode())
+    for mesh in sorted((root / "objects").glob("*/mesh.obj")):
+        h.update(str(mesh.relative_to(root)).encode() + b"\0" + sha256_file(mesh).encode())
+    return h.hexdigest()
+
+
+class Dataset:
+    """A read-only view of one dataset folder with validated access to episodes and meshes."""
+
+    def __init__(self, root: str | os.PathLike, verify_hashes: bool = False):
+        self.root = Path(root)
+        meta_path = self.root / "dataset.json"
+        if not meta_path.exists():
+            raise DatasetError(meta_path, None, "dataset.json not found (generate with `h2g-bench data generate`)")
+        try:
+            self.meta: dict[str, Any] = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as e:
+            raise DatasetError(meta_path, None, f"invalid JSON: {e}") from e
+        version = self.meta.get("format_version")
+        if version != FORMAT_VERSION:
+            raise DatasetError(
+                meta_path, "format_version",
+                f"dataset format {version!r} is not supported by this h2g-bench (expects {FORMAT_VERSION}); "
+                "regenerate it with `h2g-bench data generate`",
+            )
+        manifest = self.root / "manifest.csv"
+        if not manifest.exists():
+            raise DatasetError(manifest, None, "manifest not found")
+        with open(manifest, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = set(MANIFEST_COLUMNS) - set(reader.fieldnames or [])
+            if missing:
+                raise DatasetError(manifest, sorted(missing)[0], "column missing from the manifest header")
+            self.rows = {r["episode_id"]: r for r in reader}
+        if verify_hashes:
+            self.verify()
+
+    # -- queries -------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return str(self.meta.get("name", self.root.name))
+
+    @property
+    def hash(self) -> str:
+        return str(self.meta.get("content_hash", ""))
+
+    def splits(self) -> list[str]:
+        return sorted({r["split"] for r in self.rows.values()})
+
+    def episode_ids(self, split: str | None = None, include_flagged: bool = True) -> list[str]:
+        ids = [
+            i for i, r in self.rows.items()
+            if (split is None or r["split"] == split) and (include_flagged or r["flagged"] != "1")
+        ]
+        return sorted(ids)
+
+    def episode_path(self, episode_id: str) -> Path:
+        if episode_id not in self.rows:
+            raise KeyError(f"episode '{episode_id}' is not in {self.root / 'manifest.csv'}")
+        return self.root / self.rows[episode_id]["file"]
+
+    def load(self, episode_id: str) -> Episode:
+        return load_episode(self.episode_path(episode_id))
+
+    def mesh_path(self, object_id: str) -> Path:
+        return self.root / "objects" / object_id / "mesh.obj"
+
+    def mesh(self, object_id: str):
+        from h2g_bench.sim.assets import load_mesh
+
+        return load_mesh(self.mesh_path(object_id))
+
+    def demo(self, episode_id: str) -> Demo:
+        ep = self.load(episode_id)
+        return ep.to_demo(self.mesh(ep.object_id))
+
+    def verify(self) -> None:
+        """Check every file against its manifest hash and the dataset hash."""
+        for eid, r in self.rows.items():
+            p = self.root / r["file"]
+            if not p.exists():
+                raise DatasetError(p, None, f"episode file of '{eid}' is missing")
+            if sha256_file(p) != r["sha256"]:
+                raise DatasetError(p, None, "content hash differs from manifest.csv (file changed or corrupt)")
+            obj = self.mesh_path(r["object_id"])
+            if not obj.exists():
+                raise DatasetError(obj, None, f"object mesh of '{eid}' is missing")
+        if self.hash and dataset_hash(self.root) != self.hash:
+            raise DatasetError(self.root / "dataset.json", "content_hash", "does not match the files on disk")

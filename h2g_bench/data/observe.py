@@ -1,0 +1,161 @@
+"""Observation models: what a hand estimator and a 2-D point tracker would report.
+
+Kept apart from ``truth/*``. Magnitudes (reference ``hand-and-perception-facts.md`` §5–6):
+
+- Hand articulation error after alignment 5–8 mm (WiLoR PA-MPJPE 5.5 mm FreiHAND, 7.5 mm HO3D),
+  larger under hand–object occlusion (+36 % FreiHAND → HO3D); frame-to-frame jitter ~5 mm/frame².
+- RGB-D placement of the estimated mesh: a slowly varying offset, larger along the camera's depth
+  axis (depth noise σ(Z) ≈ 3 · Z² · s / (f · B) plus ~10 mm skin-to-surface bias).
+- Missed detections (≈2 % of frames): the frame is flagged invalid and filled by interpolation.
+- MANO's shape space comes from 31 adults, so a child's hand is reconstructed too large: the
+  observed scale saturates at the adult lower bound (about 0.84 of the reference adult).
+- Tracker (CoTracker-style): visible points with a few pixels of noise (δ_vis ≈ 0.75–0.8); while
+  a point is hidden it freezes, snaps to the occluding hand and moves with it, or drifts to nearby
+  visible surface (δ_occ ≈ 0.4); on reappearance it relocks with probability 0.5, else it keeps
+  an offset; ≈10 % of visibility flags are wrong (OA ≈ 0.9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from h2g_bench.data.motion import smooth_noise
+from h2g_bench.geometry import transform_points
+from h2g_bench.sim.cameras import project
+
+CONTACT_DMAX = 0.02  # m: the contact map's maximum interaction radius (appendix: "typical finger range")
+CONTACT_THRESHOLD = 0.005  # m: hand points closer than this to the object form the contact region (appendix d^h)
+MIN_ADULT_SCALE = 0.84  # the smallest hand scale an adult-trained estimator reconstructs
+
+
+@dataclass(frozen=True)
+class EstimatorNoise:
+    articulation_mm: float = 6.0
+    jitter_mm: float = 2.5
+    placement_lateral_mm: float = 4.0
+    placement_depth_mm: float = 10.0
+    occlusion_gain: float = 0.6  # relative error increase when the object fully hides the hand
+    miss_rate: float = 0.02
+
+
+def contact_map(object_points_world: np.ndarray, hand_points_world: np.ndarray, d_max: float = CONTACT_DMAX) -> np.ndarray:
+    """m_j = clip(1 − d_j / d_max, 0, 1), d_j = distance from object point j to the nearest hand point."""
+    d, _ = cKDTree(hand_points_world).query(object_points_world)
+    return np.clip(1.0 - d / d_max, 0.0, 1.0)
+
+
+def hand_contact_centre(hand_points_world: np.ndarray, object_points_world: np.ndarray,
+                        threshold: float = CONTACT_THRESHOLD) -> np.ndarray | None:
+    """Centroid of the hand points within ``threshold`` of the object (appendix Eq. for d^h)."""
+    d, _ = cKDTree(object_points_world).query(hand_points_world)
+    near = d < threshold
+    if not np.any(near):
+        return None
+    return hand_points_world[near].mean(axis=0)
+
+
+def occlusion_fraction(hand_kp_world: np.ndarray, object_points_world: np.ndarray, K: np.ndarray,
+                       T_world_cam: np.ndarray, radius_px: float = 10.0) -> float:
+    """Share of hand joints hidden behind object points from the camera."""
+    uv_h, z_h = project(hand_kp_world, K, T_world_cam)
+    uv_o, z_o = project(object_points_world, K, T_world_cam)
+    tree = cKDTree(uv_o)
+    hidden = 0
+    for (u, zh) in zip(uv_h, z_h):
+        idx = tree.query_ball_point(u, radius_px)
+        if idx and np.min(z_o[idx]) < zh - 0.005:
+            hidden += 1
+    return hidden / len(uv_h)
+
+
+def observe_hand(true_points: np.ndarray, true_kp: np.ndarray, point_joint: np.ndarray, wrist_pose: np.ndarray,
+                 occlusion: np.ndarray, T_world_cam: np.ndarray, rng: np.random.Generator,
+                 noise: EstimatorNoise, scale_ratio: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Noisy hand points / keypoints as an RGB-D hand-estimator pipeline reports them.
+
+    ``point_joint`` maps every surface point to the joint it moves with, so articulation noise
+    moves skin and skeleton together. ``scale_ratio`` (observed / true hand scale) models the
+    estimator's shape prior; the rescaling is about the wrist.
+    """
+    n, nj = true_kp.shape[:2]
+    gain = 1.0 + noise.occlusion_gain * occlusion[:, None, None]
+    art = smooth_noise(rng, n, nj * 3, noise.articulation_mm / 1000.0, n_modes=6).reshape(n, nj, 3)
+    art += rng.normal(scale=noise.jitter_mm / 1000.0, size=(n, nj, 3))
+    art[:, 0] = 0.0  # the wrist carries the placement error instead
+    art *= gain
+    cam_R = T_world_cam[:3, :3]
+    place_cam = smooth_noise(rng, n, 3, 1.0, n_modes=3) * np.array(
+        [noise.placement_lateral_mm, noise.placement_lateral_mm, noise.placement_depth_mm]) / 1000.0
+    place = place_cam @ cam_R.T
+    wrist = wrist_pose[:, :3, 3]
+    kp = wrist[:, None] + scale_ratio * (true_kp - wrist[:, None]) + art + place[:, None]
+    pts = wrist[:, None] + scale_ratio * (true_points - wrist[:, None]) + art[:, point_joint] + place[:, None]
+    valid = rng.random(n) >= noise.miss_rate
+    valid[0] = valid[-1] = True
+    if not valid.all():  # missed detections: the pipeline interpolates the neighbouring frames
+        good = np.flatnonzero(valid)
+        for i in np.flatnonzero(~valid):
+            a = good[good < i].max()
+            b = good[good > i].min()
+            f = (i - a) / (b - a)
+            kp[i] = (1 - f) * kp[a] + f * kp[b]
+            pts[i] = (1 - f) * pts[a] + f * pts[b]
+    return pts, kp, valid
+
+
+def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_ids: np.ndarray,
+                 object_poses: np.ndarray, hand_points_world: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray,
+                 rng: np.random.Generator, pixel_sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """2-D tracks (N, K, 2) and reported visibility (N, K) for the chosen object points."""
+    n = len(object_poses)
+    local = object_points[track_ids]
+    normals = object_normals[track_ids]
+    cam_pos = T_world_cam[:3, 3]
+    out = np.empty((n, len(track_ids), 2))
+    vis_true = np.zeros((n, len(track_ids)), dtype=bool)
+    for i in range(n):
+        pw = transform_points(object_poses[i], local)
+        nw = normals @ object_poses[i, :3, :3].T
+        uv, z = project(pw, K, T_world_cam)
+        facing = np.sum(nw * (cam_pos - pw), axis=1) > 0
+        uv_h, z_h = project(hand_points_world[i], K, T_world_cam)
+        tree = cKDTree(uv_h)
+        d, j = tree.query(uv, distance_upper_bound=6.0)
+        hidden_by_hand = np.isfinite(d) & (z_h[np.minimum(j, len(z_h) - 1)] < z - 0.003)
+        vis_true[i] = facing & ~hidden_by_hand & (z > 0)
+        out[i] = uv
+    # tracker dynamics
+    est = np.empty_like(out)
+    offset = np.zeros((len(track_ids), 2))
+    mode = np.zeros(len(track_ids), dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
+    for i in range(n):
+        for k in range(len(track_ids)):
+            if vis_true[i, k]:
+                if i > 0 and not vis_true[i - 1, k]:  # reappearance: relock or keep an offset
+                    offset[k] = 0.0 if rng.random() < 0.5 else est[i - 1, k] - out[i, k]
+                est[i, k] = out[i, k] + offset[k] + rng.normal(scale=pixel_sigma, size=2)
+            else:
+                if i == 0:
+                    est[i, k] = out[i, k]
+                    continue
+                if vis_true[i - 1, k]:
+                    mode[k] = rng.choice(3, p=[0.4, 0.35, 0.25])
+                prev = est[i - 1, k]
+                if mode[k] == 0:
+                    est[i, k] = prev
+                elif mode[k] == 1:  # follow the hand's image motion
+                    uv_h0, _ = project(hand_points_world[i - 1].mean(0), K, T_world_cam)
+                    uv_h1, _ = project(hand_points_world[i].mean(0), K, T_world_cam)
+                    est[i, k] = prev + (uv_h1 - uv_h0)
+                else:  # drift toward the nearest visible tracked point
+                    vis = np.flatnonzero(vis_true[i])
+                    if len(vis):
+                        tgt = out[i, vis[np.argmin(np.linalg.norm(out[i, vis] - prev, axis=1))]]
+                        est[i, k] = prev + 0.3 * (tgt - prev)
+                    else:
+                        est[i, k] = prev
+    flip = rng.random(vis_true.shape) < 0.10
+    return est, vis_true ^ flip

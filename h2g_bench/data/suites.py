@@ -1,0 +1,315 @@
+"""Suites (``mini``, ``full``), their splits, and the parallel, resumable dataset build.
+
+Splits are by object, so no test object appears in training (the paper's protocol):
+
+- ``test``: 186 cases over 40 unseen objects (the paper's size), default demonstrators and viewpoint.
+- ``hand-scale``: 36 cases on the test objects by 10 unseen demonstrators — 4 adult males,
+  4 adult females (3 cases each) and 2 children (6 each) — the paper's Table 7 groups.
+- ``viewpoint``: 20 cases on the test objects seen from each of the four viewpoints (Table 8).
+- ``train`` / ``val``: the remaining objects.
+
+``mini`` and ``full`` share the test objects and the three evaluation splits exactly (both derive
+them from the same seeds), so results on ``mini`` have the paper's sample sizes; ``mini`` only
+shrinks the training data. Every evaluation episode passed the oracle replay on the simulated
+robot (that is the definition of the splits); training episodes that fail it are kept but flagged.
+
+Work is split into one unit per object; a unit writes its mesh, its episodes and a small
+``units/<object_id>.json`` record atomically, so an interrupted build resumes where it stopped and
+the result does not depend on the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from h2g_bench.data.generator import (
+    Demonstrator,
+    GeneratorConfig,
+    ObjectAsset,
+    Rejected,
+    derive_seed,
+    generate_episode,
+)
+from h2g_bench.data.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    dataset_hash,
+    save_episode,
+    write_manifest,
+)
+from h2g_bench.data.objects import CATEGORY_SHARES, category_counts, make_object
+from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
+from h2g_bench.sim.assets import cache_dir, obj_bytes
+
+DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
+DEFAULT_SEED = 0
+TEST_OBJECTS = 40
+TEST_CASES = 186
+EVAL_SPLITS = ("test", "hand-scale", "viewpoint")
+ORACLE_MAX_TOPA_DEG = 20.0  # an evaluation episode must be placeable by the oracle this accurately
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    name: str
+    train_objects: int
+    val_objects: int
+    episodes_per_object: tuple[int, int]  # train/val episodes per object (inclusive range)
+    test_objects: int = TEST_OBJECTS
+    test_cases: int = TEST_CASES
+    hand_scale_cases: tuple[int, int] = (3, 6)  # per adult / per child demonstrator
+    viewpoint_cases: int = 20  # per viewpoint
+
+
+SUITES = {
+    "mini": SuiteSpec("mini", train_objects=36, val_objects=6, episodes_per_object=(3, 4)),
+    "full": SuiteSpec("full", train_objects=1254 - TEST_OBJECTS - 60, val_objects=60, episodes_per_object=(3, 5)),
+    # a few minutes on one core; for tests and quick trials only (its eval splits are not the paper's)
+    "smoke": SuiteSpec("smoke", train_objects=3, val_objects=1, episodes_per_object=(2, 2), test_objects=3,
+                       test_cases=5, hand_scale_cases=(0, 1), viewpoint_cases=1),
+}
+
+
+def _demonstrators(seed: int) -> tuple[list[Demonstrator], list[Demonstrator]]:
+    """(pool for train/test, unseen hand-scale demonstrators). Hand lengths: ANSUR II / Snyder 1977."""
+    rng = np.random.default_rng(derive_seed(seed, "demonstrators"))
+    pool = []
+    for i in range(12):
+        male = i % 2 == 0
+        length = rng.normal(0.1933, 0.0099) if male else rng.normal(0.1811, 0.0101)
+        side = "left" if i in (5, 10) else "right"
+        pool.append(Demonstrator(f"D{i + 1:02d}", "adult_male" if male else "adult_female", float(length), side))
+    unseen = []
+    for i in range(4):
+        unseen.append(Demonstrator(f"H{i + 1:02d}", "adult_male", float(rng.normal(0.1933, 0.0099))))
+    for i in range(4):
+        unseen.append(Demonstrator(f"H{i + 5:02d}", "adult_female", float(rng.normal(0.1811, 0.0101))))
+    unseen.append(Demonstrator("H09", "child", float(rng.normal(0.1287, 0.0084))))  # age 6 (Snyder)
+    unseen.append(Demonstrator("H10", "child", float(rng.normal(0.1393, 0.0083))))  # age 8
+    return pool, unseen
+
+
+@dataclass(frozen=True)
+class EpisodeSlot:
+    split: str
+    demonstrator: Demonstrator
+    viewpoint: str
+    validate: bool  # eval splits: must pass the oracle; training: flagged when it does not
+
+
+@dataclass(frozen=True)
+class ObjectUnit:
+    object_id: str
+    category: str
+    seed: int
+    slots: tuple[EpisodeSlot, ...]
+
+
+def plan_units(spec: SuiteSpec, seed: int = DEFAULT_SEED) -> list[ObjectUnit]:
+    pool, unseen = _demonstrators(seed)
+    units: list[ObjectUnit] = []
+    # -- test objects: shared by every suite ---------------------------------------------
+    n_obj, n_cases = spec.test_objects, spec.test_cases
+    cats = _categories(n_obj, derive_seed(seed, "test-categories"))
+    per_obj = [n_cases // n_obj + (1 if i < n_cases % n_obj else 0) for i in range(n_obj)]
+    hs_slots: list[list[EpisodeSlot]] = [[] for _ in range(n_obj)]
+    k = 0
+    for d in unseen:
+        for _ in range(spec.hand_scale_cases[1] if d.group == "child" else spec.hand_scale_cases[0]):
+            hs_slots[k % n_obj].append(EpisodeSlot("hand-scale", d, DEFAULT_VIEWPOINT, True))
+            k += 1
+    vp_slots: list[list[EpisodeSlot]] = [[] for _ in range(n_obj)]
+    rng = np.random.default_rng(derive_seed(seed, "test-demonstrators"))
+    k = 0
+    for vp in VIEWPOINTS:
+        for _ in range(spec.viewpoint_cases):
+            vp_slots[(k * 7 + 3) % n_obj].append(
+                EpisodeSlot("viewpoint", pool[int(rng.integers(len(pool)))], vp, True))
+            k += 1
+    for i in range(n_obj):
+        slots = [EpisodeSlot("test", pool[int(rng.integers(len(pool)))], DEFAULT_VIEWPOINT, True)
+                 for _ in range(per_obj[i])]
+        units.append(ObjectUnit(f"test-{i:03d}", cats[i], derive_seed(seed, "object", "test", i),
+                                tuple(slots + hs_slots[i] + vp_slots[i])))
+    # -- training / validation objects: the first n of one long stream, so mini ⊂ full ------
+    for split, n in (("val", spec.val_objects), ("train", spec.train_objects)):
+        cats = _categories(max(n, 1), derive_seed(seed, f"{split}-categories"))
+        rng = np.random.default_rng(derive_seed(seed, f"{split}-episodes"))
+        counts = rng.integers(spec.episodes_per_object[0], spec.episodes_per_object[1] + 1, size=max(n, 1))
+        for i in range(n):
+            slots = tuple(EpisodeSlot(split, pool[int(rng.integers(len(pool)))], DEFAULT_VIEWPOINT, False)
+                          for _ in range(int(counts[i])))
+            units.append(ObjectUnit(f"{split}-{i:04d}", cats[i], derive_seed(seed, "object", split, i), slots))
+    return units
+
+
+def _categories(n: int, seed: int) -> list[str]:
+    """Categories for n objects in the paper's proportions, in a seeded order."""
+    counts = category_counts(n)
+    cats = [c for c in CATEGORY_SHARES for _ in range(counts[c])]
+    rng = np.random.default_rng(seed)
+    return [cats[i] for i in rng.permutation(len(cats))]
+
+
+# ----------------------------------------------------------------------------- validation
+def oracle_replay(ep, mesh) -> dict[str, Any]:
+    """Replay the paired UMI trajectory on the simulated robot; the physical-validation record."""
+    from h2g_bench.envs.place import PlaceEnv
+    from h2g_bench.plan import umi_plan
+    from h2g_bench.sim.executor import execute
+
+    env = PlaceEnv(episodes=[ep.id])
+    try:
+        res = execute(env, umi_plan(ep), ep, seed=0, mesh=mesh)
+    finally:
+        env.close()
+    m = res.metrics
+    ok = bool(m["success"] and m["topa_deg"] <= ORACLE_MAX_TOPA_DEG and not m.get("object_dropped", False)
+              and res.status == "ok")
+    return {"valid": ok, "success": bool(m["success"]), "topa_deg": float(m["topa_deg"]),
+            "position_error_m": float(m["position_error_m"]), "status": res.status, "arm": res.arm}
+
+
+# ----------------------------------------------------------------------------- build
+def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
+    unit, root_s, cfg_d = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    root = Path(root_s)
+    record_path = root / "units" / f"{unit.object_id}.json"
+    if record_path.exists():
+        return json.loads(record_path.read_text())
+    cfg = GeneratorConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg_d.items()})
+    t0 = time.perf_counter()
+    rejected: dict[str, int] = {}
+    rows: list[dict[str, Any]] = []
+    asset = None
+    for obj_try in range(6):  # an object on which no task can be built is replaced by a new one
+        rng = np.random.default_rng(derive_seed(unit.seed, "mesh", obj_try))
+        family, mesh = make_object(unit.category, rng)
+        asset = ObjectAsset.build(unit.object_id, unit.category, family, mesh, derive_seed(unit.seed, "asset", obj_try),
+                                  cfg.object_points)
+        rows = []
+        slots_failed = 0
+        for s_idx, slot in enumerate(unit.slots):
+            ep_id = f"{unit.object_id}-{s_idx:02d}"
+            done = False
+            for attempt in range(cfg.max_attempts_per_episode):
+                seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
+                try:
+                    ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg)
+                except Rejected as e:
+                    key = str(e).split(" (")[0][:60]
+                    rejected[key] = rejected.get(key, 0) + 1
+                    continue
+                replay = oracle_replay(ep, mesh)
+                ep.extra["oracle_replay"] = replay
+                if slot.validate and not replay["valid"]:
+                    rejected["oracle replay failed"] = rejected.get("oracle replay failed", 0) + 1
+                    continue
+                rel = f"episodes/{ep_id}.npz"
+                sha = save_episode(ep, root / rel)
+                rows.append({
+                    "episode_id": ep_id, "object_id": unit.object_id, "split": slot.split,
+                    "category": unit.category, "demonstrator": slot.demonstrator.group,
+                    "demonstrator_id": slot.demonstrator.id, "viewpoint": slot.viewpoint,
+                    "grasp_type": ep.attrs["grasp_type"], "pair_similarity": f"{ep.attrs['pair_similarity']:.6f}",
+                    "rotation_deg": f"{ep.extra['rotation_deg']:.3f}", "flagged": "0" if replay["valid"] else "1",
+                    "file": rel, "sha256": sha, "motion": ep.extra["motion"], "family": family,
+                    "hand_scale": f"{ep.attrs['hand_scale']:.4f}",
+                })
+                done = True
+                break
+            if not done:
+                slots_failed += 1
+        if slots_failed <= len(unit.slots) // 3 or obj_try == 5:
+            break
+        rejected["object replaced"] = rejected.get("object replaced", 0) + 1
+    assert asset is not None
+    atomic_write_bytes(root / "objects" / unit.object_id / "mesh.obj", obj_bytes(asset.mesh))
+    record = {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
+              "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": time.perf_counter() - t0}
+    atomic_write_json(record_path, record)
+    return record
+
+
+def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEED, workers: int = 1,
+                  config: GeneratorConfig | None = None, progress: bool = True) -> Path:
+    """Generate (or finish generating) a suite's dataset into ``root``."""
+    from tqdm import tqdm
+
+    spec = SUITES[suite]
+    cfg = config or GeneratorConfig()
+    root = Path(root)
+    (root / "units").mkdir(parents=True, exist_ok=True)
+    units = plan_units(spec, seed)
+    cfg_d = cfg.to_json()
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    args = [(u, str(root), cfg_d) for u in units]
+    bar = tqdm(total=len(units), desc=f"generating {suite}", unit="object", disable=not progress)
+    if workers <= 1:
+        for a in args:
+            records.append(_run_unit(a))
+            bar.update()
+    else:
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_worker_init) as pool:
+            for rec in pool.imap_unordered(_run_unit, args):
+                records.append(rec)
+                bar.update()
+    bar.close()
+    rows = [r for rec in records for r in rec["rows"]]
+    write_manifest(root / "manifest.csv", rows)
+    rejected: dict[str, int] = {}
+    for rec in records:
+        for k, v in rec["rejected"].items():
+            rejected[k] = rejected.get(k, 0) + v
+    counts = {s: sum(1 for r in rows if r["split"] == s) for s in ("train", "val", *EVAL_SPLITS)}
+    meta = {
+        "name": f"h2g-synth-{suite}",
+        "suite": suite,
+        "format_version": FORMAT_VERSION,
+        "generator": {"seed": seed, "config": cfg_d},
+        "counts": {"episodes": len(rows), "objects": len(units), **counts,
+                   "flagged": sum(1 for r in rows if r["flagged"] == "1")},
+        "rejections": dict(sorted(rejected.items())),
+        "generation_seconds_this_run": round(time.perf_counter() - t0, 1),
+        "content_hash": dataset_hash(root),
+    }
+    atomic_write_json(root / "dataset.json", meta)
+    return root
+
+
+def _worker_init() -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except Exception:
+        pass
+
+
+def suite_root(suite: str, seed: int = DEFAULT_SEED) -> Path:
+    return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-seed{seed}"
+
+
+def ensure_suite(suite: str = "mini", seed: int = DEFAULT_SEED, workers: int | None = None,
+                 progress: bool = True) -> Path:
+    """The suite's dataset folder, generating it first when it is missing or unfinished."""
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite '{suite}'; known: {', '.join(SUITES)}")
+    root = suite_root(suite, seed)
+    if (root / "dataset.json").exists():
+        return root
+    if progress:
+        print(f"[h2g-bench] generating the '{suite}' suite into {root} (first use; cached afterwards)")
+    return build_dataset(root, suite, seed, workers=workers or max(1, (os.cpu_count() or 1)), progress=progress)

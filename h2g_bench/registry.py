@@ -1,0 +1,154 @@
+"""The transfer-method API (DESIGN §5): protocol, base class, registry and plug-in discovery.
+
+A method is a class with a ``name`` and ``plan(demo, rng) -> GripperPlan``; learned methods also
+implement ``fit``, ``save`` and ``load``. Built-in methods register with :func:`register_method`;
+third-party packages expose theirs through the entry-point group ``h2g_bench.methods``::
+
+    [project.entry-points."h2g_bench.methods"]
+    my-method = "my_pkg.method:MyMethod"
+
+and ``h2g-bench run --method my-method`` finds them without a fork.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from dataclasses import asdict, dataclass, fields, is_dataclass
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from h2g_bench.data.schema import Demo
+from h2g_bench.plan import GripperPlan
+
+ENTRY_POINT_GROUP = "h2g_bench.methods"
+
+# Built-in methods, imported lazily so that `h2g-bench --help` stays fast.
+BUILTIN_MODULES = ("h2g_bench.methods.oracle",)
+
+
+@runtime_checkable
+class TransferMethod(Protocol):
+    name: str
+
+    def plan(self, demo: Demo, *, rng: np.random.Generator) -> GripperPlan: ...
+
+
+@dataclass
+class MethodConfig:
+    """Base class of per-method configs; serialised as JSON next to checkpoints."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]):
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"{cls.__name__}: unknown config field(s) {sorted(unknown)}")
+        return cls(**d)
+
+
+class BaseMethod:
+    """Convenience base: a config dataclass, no-op fit, JSON save/load of the config."""
+
+    name: ClassVar[str] = ""
+    config_class: ClassVar[type[MethodConfig]] = MethodConfig
+    learned: ClassVar[bool] = False
+
+    def __init__(self, config: MethodConfig | None = None):
+        self.config = config if config is not None else self.config_class()
+
+    def fit(self, train: Any, *, config: Any = None, progress: bool = True) -> None:
+        if self.learned:
+            raise NotImplementedError(f"{self.name} must implement fit()")
+
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        path.mkdir(parents=True, exist_ok=True)
+        cfg = self.config.to_json() if is_dataclass(self.config) else {}
+        (path / "config.json").write_text(json.dumps({"method": self.name, "config": cfg}, indent=2))
+
+    @classmethod
+    def load(cls, path: str | Path) -> BaseMethod:
+        d = json.loads((Path(path) / "config.json").read_text())
+        return cls(cls.config_class.from_json(d.get("config", {})))
+
+    def checkpoint_hash(self) -> str:
+        return ""
+
+    def plan(self, demo: Demo, *, rng: np.random.Generator) -> GripperPlan:  # pragma: no cover
+        raise NotImplementedError
+
+
+_REGISTRY: dict[str, type] = {}
+_DISCOVERED = False
+
+
+class UnknownMethodError(KeyError):
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def register_method(name: str):
+    """Class decorator: make a method available as ``name``."""
+
+    def deco(cls):
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            raise ValueError(f"method name '{name}' is already registered by {_REGISTRY[name].__module__}")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def discover(force: bool = False) -> dict[str, type]:
+    """Import built-in methods and load every ``h2g_bench.methods`` entry point."""
+    global _DISCOVERED
+    if _DISCOVERED and not force:
+        return dict(_REGISTRY)
+    for mod in BUILTIN_MODULES:
+        importlib.import_module(mod)
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in _REGISTRY:
+            continue
+        try:
+            obj = ep.load()
+        except Exception as e:  # a broken plug-in must not break the suite
+            import warnings
+
+            warnings.warn(f"could not load method plug-in '{ep.name}' ({ep.value}): {e}", stacklevel=2)
+            continue
+        if ep.name not in _REGISTRY:
+            obj.name = getattr(obj, "name", "") or ep.name
+            _REGISTRY[ep.name] = obj
+    _DISCOVERED = True
+    return dict(_REGISTRY)
+
+
+def available_methods() -> list[str]:
+    return sorted(discover())
+
+
+def get_method_class(name: str) -> type:
+    methods = discover()
+    if name not in methods:
+        raise UnknownMethodError(f"unknown method '{name}'; known methods: {', '.join(sorted(methods))}")
+    return methods[name]
+
+
+def make_method(name: str, checkpoint: str | Path | None = None, **overrides: Any):
+    cls = get_method_class(name)
+    if checkpoint is not None:
+        return cls.load(checkpoint)
+    if hasattr(cls, "from_defaults"):
+        return cls.from_defaults(**overrides)
+    cfg_cls = getattr(cls, "config_class", None)
+    if cfg_cls is not None and overrides:
+        return cls(cfg_cls(**overrides))
+    return cls()

@@ -1,0 +1,43 @@
+"""A grid signed-distance field of a watertight mesh (positive outside, negative inside).
+
+Hand placement in the generator, the grasp sampler's collision check and the penetration loss
+L_pen of the paper's Eq. 3 all need many signed-distance queries; exact mesh queries cost ~20 µs a
+point, the grid costs ~0.2 µs after a one-off build (~0.2 s per object at 2 mm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+
+class GridSDF:
+    def __init__(self, mesh: trimesh.Trimesh, pitch: float = 0.002, margin: float = 0.03):
+        self.pitch = float(pitch)
+        vg = mesh.voxelized(self.pitch).fill()  # surface voxels + flood-filled interior
+        occ = np.asarray(vg.matrix, dtype=bool)
+        pad = int(np.ceil(margin / self.pitch))
+        inside = np.pad(occ, pad)
+        self.origin = vg.transform[:3, 3] - pad * self.pitch
+        self.shape = np.array(inside.shape)
+        outside_d = ndimage.distance_transform_edt(~inside) * pitch
+        inside_d = ndimage.distance_transform_edt(inside) * pitch
+        # half a voxel shifts the zero crossing onto the surface between voxel centres
+        self.values = np.where(inside, -(inside_d - 0.5 * pitch), outside_d - 0.5 * pitch).astype(np.float32)
+        self._grad = np.stack(np.gradient(self.values, pitch), 0)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        idx = ((p.reshape(-1, 3) - self.origin) / self.pitch).T
+        d = ndimage.map_coordinates(self.values, idx, order=1, mode="nearest")
+        # outside the grid: distance to the box plus the boundary value (a lower bound)
+        clipped = np.clip(idx.T, 0, self.shape - 1)
+        extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
+        return (d + extra).reshape(p.shape[:-1])
+
+    def gradient(self, points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        idx = ((p.reshape(-1, 3) - self.origin) / self.pitch).T
+        g = np.stack([ndimage.map_coordinates(self._grad[i], idx, order=1, mode="nearest") for i in range(3)], -1)
+        return g.reshape(p.shape)

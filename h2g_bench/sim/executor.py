@@ -1,0 +1,165 @@
+"""Run a :class:`GripperPlan` through ``H2G-Place-v0`` and score it.
+
+Phases, all at the env's control rate (20 Hz): approach from the home pose to a pre-grasp pose
+offset 10 cm back along the approach axis, descend along it, close, follow the plan (resampled to
+the control rate; the gripper opens where the plan's closing schedule ends), open, retreat 8 cm back
+along the approach axis, settle. The trajectory record has the executed TCP poses, the gripper state
+and the object poses at every control step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from h2g_bench.geometry import interpolate_pose, make_pose, pose_to_pos_quat, slerp
+from h2g_bench.plan import GripperPlan
+from h2g_bench.sim.kinematics import arm_kinematics
+from h2g_bench.sim.robot import ARMS
+from h2g_bench.sim.scene_constants import CONTROL_DT
+
+PREGRASP_OFFSET = 0.10
+RETREAT_OFFSET = 0.08
+APPROACH_S = 1.6
+DESCEND_S = 0.8
+CLOSE_S = 0.5
+OPEN_S = 0.4
+RETREAT_S = 0.6
+SETTLE_S = 1.0
+IK_FAILURE_SHARE = 0.25  # more plan steps than this with failed IK → status "ik_failure"
+
+
+@dataclass
+class ExecutionResult:
+    status: str
+    arm: str
+    metrics: dict[str, Any]
+    trajectory: dict[str, np.ndarray]
+    timings: dict[str, float] = field(default_factory=dict)
+    error: str = ""
+
+
+def _offset(T: np.ndarray, dz: float) -> np.ndarray:
+    return T @ make_pose(None, [0.0, 0.0, dz])
+
+
+def _min_jerk(n: int) -> np.ndarray:
+    s = np.linspace(0, 1, n + 1)[1:]
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def resample_plan(plan: GripperPlan, dt: float = CONTROL_DT) -> tuple[np.ndarray, np.ndarray]:
+    """Plan poses and closing flags at the control rate (linear position + SLERP rotation)."""
+    t = plan.timestamps - plan.timestamps[0]
+    grid = np.arange(0.0, t[-1] + 1e-9, dt)
+    if len(grid) == 0 or grid[-1] < t[-1] - 1e-9:
+        grid = np.append(grid, t[-1])
+    idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+    nxt = np.minimum(idx + 1, len(t) - 1)
+    span = np.where(nxt > idx, t[nxt] - t[idx], 1.0)
+    f = np.clip((grid - t[idx]) / span, 0.0, 1.0)
+    P = plan.poses
+    pos = (1 - f)[:, None] * P[idx, :3, 3] + f[:, None] * P[nxt, :3, 3]
+    R = np.stack([slerp(P[i, :3, :3], P[j, :3, :3], s) for i, j, s in zip(idx, nxt, f)])
+    return make_pose(R, pos), plan.closed[idx]
+
+
+def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None) -> tuple[str, dict]:
+    """The arm whose IK follows the plan best (fewest failed checkpoints, then smallest error)."""
+    rng = rng or np.random.default_rng(0)
+    idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
+    checks = [_offset(plan.grasp_pose, -PREGRASP_OFFSET), plan.grasp_pose, *plan.poses[idx]]
+    report = {}
+    for arm in ARMS:
+        kin = arm_kinematics(arm)
+        q = None
+        fails, err = 0, 0.0
+        for T in checks:
+            r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng)
+            fails += int(not r.success)
+            err += r.pos_err + 0.1 * r.rot_err
+            q = r.q
+        report[arm] = (fails, err)
+    best = min(ARMS, key=lambda a: report[a])
+    return best, {a: {"ik_failed_checks": f, "ik_error_sum": e} for a, (f, e) in report.items()}
+
+
+def _pose_action(T: np.ndarray, grip: float) -> np.ndarray:
+    return np.concatenate([pose_to_pos_quat(T), [grip]])
+
+
+def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None) -> ExecutionResult:
+    """Execute ``plan`` for ``episode`` (an id or an Episode) on an ``ee_pose`` env; never raises on physics."""
+    plan = plan.validate()
+    base = env.unwrapped
+    if base.control_mode != "ee_pose":
+        raise ValueError("execute() needs an env with control_mode='ee_pose'")
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    arm, arm_report = (plan.arm, {}) if plan.arm != "auto" else choose_arm(plan, rng=rng)
+    options = {"episode": episode, "arm": arm}
+    if mesh is not None:
+        options["mesh"] = mesh
+    _, info = env.reset(seed=seed, options=options)
+    t_reset = time.perf_counter()
+
+    ik_fail_plan = 0
+    steps_plan = 0
+    terminated = truncated = False
+
+    def run(T: np.ndarray, grip: float) -> dict:
+        nonlocal terminated, truncated
+        _, _, terminated, truncated, inf = env.step(_pose_action(T, grip))
+        return inf
+
+    def move(T_from: np.ndarray, T_to: np.ndarray, seconds: float, grip: float) -> None:
+        for s in _min_jerk(max(1, int(round(seconds / CONTROL_DT)))):
+            if terminated or truncated:
+                return
+            run(interpolate_pose(T_from, T_to, s), grip)
+
+    home = base.sim.tcp_pose(arm)
+    pre = _offset(plan.grasp_pose, -PREGRASP_OFFSET)
+    move(home, pre, APPROACH_S, 1.0)
+    move(pre, plan.grasp_pose, DESCEND_S, 1.0)
+    for _ in range(int(round(CLOSE_S / CONTROL_DT))):
+        if not (terminated or truncated):
+            run(plan.grasp_pose, 0.0)
+    poses, closed = resample_plan(plan)
+    last = plan.grasp_pose
+    for T, c in zip(poses, closed):
+        if terminated or truncated:
+            break
+        inf = run(T, 0.0 if c else 1.0)
+        steps_plan += 1
+        ik_fail_plan += int(inf.get("ik_failure", False))
+        last = T
+    for _ in range(int(round(OPEN_S / CONTROL_DT))):
+        if not (terminated or truncated):
+            run(last, 1.0)
+    move(last, _offset(last, -RETREAT_OFFSET), RETREAT_S, 1.0)
+    hold = _offset(last, -RETREAT_OFFSET)
+    for _ in range(int(round(SETTLE_S / CONTROL_DT))):
+        if not (terminated or truncated):
+            run(hold, 1.0)
+    t_sim = time.perf_counter()
+    metrics = base.episode_metrics(planned_grasp_pose=plan.grasp_pose)
+    t_score = time.perf_counter()
+    metrics["ik_failures_plan"] = ik_fail_plan
+    metrics["object_dropped"] = bool(terminated)
+    status = "ok"
+    if steps_plan and ik_fail_plan > IK_FAILURE_SHARE * steps_plan:
+        status = "ik_failure"
+    if arm_report:
+        metrics["arm_choice"] = arm_report
+    return ExecutionResult(
+        status=status,
+        arm=arm,
+        metrics=metrics,
+        trajectory=base.trajectory(),
+        timings={"reset_s": t_reset - t0, "sim_s": t_sim - t_reset, "score_s": t_score - t_sim},
+        error="" if status == "ok" else f"IK failed on {ik_fail_plan}/{steps_plan} plan steps",
+    )

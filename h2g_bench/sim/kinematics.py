@@ -1,0 +1,138 @@
+"""Arm kinematics with Pinocchio, built from the very MJCF the simulator runs.
+
+Pinocchio's MJCF parser reads only the first top-level body and, like MuJoCo, needs
+``angle="radian"``; the robot-only model from :func:`h2g_bench.sim.robot.build_robot` satisfies
+both. Each arm becomes a reduced 6-DoF model (torso locked at the init pose, the other arm and the
+fingers locked), and the TCP is a fixed frame on ``<arm>_gripper_link``.
+
+IK is damped least squares on the 6-D pose error (log map), with joint limits, warm start and
+random restarts; it always returns its best attempt and says whether it converged.
+"""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from h2g_bench.sim.robot import ARMS, T_GRIPPER_TCP, RobotNames, build_robot, home_qpos
+
+POS_TOL = 2e-3  # m
+ROT_TOL = np.radians(2.0)
+
+
+@dataclass
+class IKResult:
+    q: np.ndarray
+    success: bool
+    pos_err: float
+    rot_err: float
+    iterations: int
+
+
+@functools.lru_cache(maxsize=1)
+def _full_model() -> pin.Model:
+    root = build_robot()
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "r1_lite.xml"
+        path.write_text(root.to_xml_string())
+        return pin.buildModelFromMJCF(str(path))
+
+
+class ArmKinematics:
+    """FK / Jacobian / IK for one arm's TCP in the world frame (robot base fixed at the origin)."""
+
+    def __init__(self, arm: str):
+        if arm not in ARMS:
+            raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
+        self.arm = arm
+        self.names = RobotNames(arm)
+        full = _full_model()
+        home = home_qpos()
+        q_ref = pin.neutral(full)
+        lock = []
+        for jid in range(1, full.njoints):
+            name = full.names[jid]
+            idx = full.joints[jid].idx_q
+            if name in home:
+                q_ref[idx] = home[name]
+            if name not in self.names.joints:
+                lock.append(jid)
+        self.model = pin.buildReducedModel(full, lock, q_ref)
+        self.data = self.model.createData()
+        order = [self.model.names[j] for j in range(1, self.model.njoints)]
+        if order != self.names.joints:
+            raise RuntimeError(f"unexpected joint order in the reduced model: {order}")
+        self.frame_id = self.model.getFrameId(self.names.gripper_body)
+        self.lower = self.model.lowerPositionLimit.copy()
+        self.upper = self.model.upperPositionLimit.copy()
+        self.T_link_tcp = pin.SE3(T_GRIPPER_TCP[:3, :3].copy(), T_GRIPPER_TCP[:3, 3].copy())
+        self.q_home = np.array([home[n] for n in self.names.joints])
+
+    # ------------------------------------------------------------------------------ FK
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """World TCP pose (4×4) at joint positions q (6,)."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+        return (self.data.oMf[self.frame_id] * self.T_link_tcp).homogeneous
+
+    def _tcp_se3(self, q: np.ndarray) -> pin.SE3:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_id] * self.T_link_tcp
+
+    # ------------------------------------------------------------------------------ IK
+    def ik(self, target: np.ndarray, q_init: np.ndarray | None = None, *, restarts: int = 8,
+           max_iters: int = 150, rng: np.random.Generator | None = None, rot_weight: float = 1.0) -> IKResult:
+        """Damped least squares toward a TCP pose. Returns the best attempt; never raises on failure."""
+        target = np.asarray(target, float)
+        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
+            raise ValueError(f"IK target must be a finite 4x4 pose, got shape {target.shape}")
+        oMdes = pin.SE3(target[:3, :3], target[:3, 3])
+        rng = rng or np.random.default_rng(0)
+        seeds = [self.q_home if q_init is None else np.asarray(q_init, float)]
+        best: IKResult | None = None
+        for attempt in range(restarts + 1):
+            q0 = seeds[0] if attempt == 0 else rng.uniform(self.lower, self.upper)
+            res = self._dls(oMdes, q0, max_iters, rot_weight)
+            if best is None or (res.success and not best.success) or (
+                res.success == best.success and res.pos_err + 0.1 * res.rot_err < best.pos_err + 0.1 * best.rot_err
+            ):
+                best = res
+            if best.success:
+                break
+        assert best is not None
+        return best
+
+    def _dls(self, oMdes: pin.SE3, q0: np.ndarray, max_iters: int, rot_weight: float) -> IKResult:
+        q = np.clip(q0.copy(), self.lower, self.upper)
+        damping = 1e-3
+        W = np.diag([1, 1, 1, rot_weight, rot_weight, rot_weight]).astype(float)
+        pos_err = rot_err = np.inf
+        for it in range(max_iters):
+            cur = self._tcp_se3(q)
+            # error in the local (TCP) frame, as pin's log6 convention expects
+            dM = cur.actInv(oMdes)
+            err = pin.log6(dM).vector
+            pos_err = float(np.linalg.norm(oMdes.translation - cur.translation))
+            rot_err = float(np.linalg.norm(err[3:]))
+            if pos_err < POS_TOL * 0.25 and rot_err < ROT_TOL * 0.25:
+                return IKResult(q, True, pos_err, rot_err, it)
+            J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL)
+            # Jacobian of the TCP frame from that of the link frame
+            J = self.T_link_tcp.inverse().action @ J
+            Jl = pin.Jlog6(dM) @ J
+            Jw = W @ Jl
+            dq = Jw.T @ np.linalg.solve(Jw @ Jw.T + damping * np.eye(6), W @ err)
+            step = np.linalg.norm(dq)
+            if step > 0.5:
+                dq *= 0.5 / step
+            q = np.clip(q + dq, self.lower, self.upper)
+        return IKResult(q, pos_err < POS_TOL and rot_err < ROT_TOL, pos_err, rot_err, max_iters)
+
+
+@functools.lru_cache(maxsize=2)
+def arm_kinematics(arm: str) -> ArmKinematics:
+    return ArmKinematics(arm)

@@ -1,0 +1,151 @@
+"""A thin runtime over one compiled scene: state access, control targets, stepping, rendering.
+
+The Gymnasium env, the executor and the data generator's physical validation all drive the
+robot through this one class, so there is a single place where joint targets, gripper commands
+and recorded quantities are defined.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import trimesh
+
+from h2g_bench._gl import require_gl
+from h2g_bench.grippers import G1_FINGER_RANGE
+from h2g_bench.sim.robot import ARMS, TORSO_JOINTS, RobotNames, home_qpos
+from h2g_bench.sim.scene import GHOST_BODY, OBJECT_BODY, RENDER_SIZE, build_scene, compile_scene
+from h2g_bench.sim.scene_constants import CONTROL_DT, PHYSICS_DT
+
+
+class Simulation:
+    def __init__(self, mesh: trimesh.Trimesh | None = None, object_pose: np.ndarray | None = None,
+                 target_pose: np.ndarray | None = None):
+        self.mjcf_root = build_scene(mesh, object_pose, target_pose)
+        self.model = compile_scene(self.mjcf_root)
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps = int(round(CONTROL_DT / PHYSICS_DT))
+        self.has_object = mesh is not None
+        self._object_pose0 = None if object_pose is None else np.asarray(object_pose, float).copy()
+        m = self.model
+        self.names = {arm: RobotNames(arm) for arm in ARMS}
+        self.qadr = {arm: np.array([m.joint(j).qposadr[0] for j in self.names[arm].joints]) for arm in ARMS}
+        self.dadr = {arm: np.array([m.joint(j).dofadr[0] for j in self.names[arm].joints]) for arm in ARMS}
+        self.act = {arm: np.array([m.actuator(a).id for a in self.names[arm].actuators]) for arm in ARMS}
+        self.grip_act = {arm: m.actuator(self.names[arm].gripper_actuator).id for arm in ARMS}
+        self.finger_adr = {arm: m.joint(self.names[arm].fingers[0]).qposadr[0] for arm in ARMS}
+        self.tcp_site = {arm: m.site(self.names[arm].tcp_site).id for arm in ARMS}
+        self.torso_act = [m.actuator(f"{j[0]}_act").id for j in TORSO_JOINTS]
+        self.obj_body = m.body(OBJECT_BODY).id if self.has_object else -1
+        self.obj_qadr = m.joint("object_free").qposadr[0] if self.has_object else -1
+        self.ghost_mocap = m.body(GHOST_BODY).mocapid[0] if target_pose is not None else -1
+        self.obj_geoms = (
+            {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.obj_body and m.geom_contype[g]}
+            if self.has_object else set()
+        )
+        self._renderer: mujoco.Renderer | None = None
+        self.reset()
+
+    # ------------------------------------------------------------------------------ state
+    def reset(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        home = home_qpos()
+        for name, v in home.items():
+            d.qpos[m.joint(name).qposadr[0]] = v
+        for (jname, *_), aid in zip(TORSO_JOINTS, self.torso_act):
+            d.ctrl[aid] = home[jname]
+        for arm in ARMS:
+            d.ctrl[self.act[arm]] = d.qpos[self.qadr[arm]]
+            d.ctrl[self.grip_act[arm]] = G1_FINGER_RANGE
+        if self.has_object:
+            self.set_object_pose(self._object_pose0)
+        mujoco.mj_forward(m, d)
+
+    def set_object_pose(self, T: np.ndarray) -> None:
+        from h2g_bench.geometry import matrix_to_quat
+
+        a = self.obj_qadr
+        self.data.qpos[a : a + 3] = T[:3, 3]
+        self.data.qpos[a + 3 : a + 7] = matrix_to_quat(T[:3, :3])
+        self.data.qvel[self.model.jnt_dofadr[self.model.joint("object_free").id] :][:6] = 0.0
+
+    def get_state(self) -> np.ndarray:
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        out = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, out, spec)
+        return out
+
+    def set_state(self, state: np.ndarray) -> None:
+        mujoco.mj_setState(self.model, self.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+
+    # ------------------------------------------------------------------------------ control
+    def set_arm_target(self, arm: str, q: np.ndarray) -> None:
+        self.data.ctrl[self.act[arm]] = q
+
+    def arm_target(self, arm: str) -> np.ndarray:
+        return self.data.ctrl[self.act[arm]].copy()
+
+    def set_gripper(self, arm: str, opening: float) -> None:
+        """opening ∈ [0, 1]: 0 = close (squeeze with the force limit), 1 = fully open (100 mm)."""
+        self.data.ctrl[self.grip_act[arm]] = float(np.clip(opening, 0.0, 1.0)) * G1_FINGER_RANGE
+
+    def step(self, n: int | None = None) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps if n is None else n)
+
+    # ------------------------------------------------------------------------------ readouts
+    def arm_qpos(self, arm: str) -> np.ndarray:
+        return self.data.qpos[self.qadr[arm]].copy()
+
+    def arm_qvel(self, arm: str) -> np.ndarray:
+        return self.data.qvel[self.dadr[arm]].copy()
+
+    def gripper_width(self, arm: str) -> float:
+        """Opening between the pads (m)."""
+        return float(2.0 * self.data.qpos[self.finger_adr[arm]] - 0.0031)
+
+    def tcp_pose(self, arm: str) -> np.ndarray:
+        sid = self.tcp_site[arm]
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[sid].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[sid]
+        return T
+
+    def object_pose(self) -> np.ndarray:
+        b = self.obj_body
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[b]
+        return T
+
+    def object_in_contact_with_fingers(self, arm: str) -> int:
+        """How many contacts the object has with the two finger pads of ``arm``."""
+        pads = {self.model.geom(g).id for g in self.names[arm].finger_geoms}
+        n = 0
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if (c.geom1 in self.obj_geoms and c.geom2 in pads) or (c.geom2 in self.obj_geoms and c.geom1 in pads):
+                n += 1
+        return n
+
+    # ------------------------------------------------------------------------------ render
+    def render(self, camera: str = "third_person", width: int = RENDER_SIZE[0], height: int = RENDER_SIZE[1]) -> np.ndarray:
+        require_gl()
+        if self._renderer is None or (self._renderer.width, self._renderer.height) != (width, height):
+            self.close_renderer()
+            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
+        # Rendering reads the state only; it must not touch data (tested).
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
+    def close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __del__(self):
+        try:
+            self.close_renderer()
+        except Exception:
+            pass

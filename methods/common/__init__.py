@@ -1,0 +1,1 @@
+"""Pieces shared by several transfer methods (one implementation each, reused)."""
