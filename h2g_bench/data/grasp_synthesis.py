@@ -66,6 +66,16 @@ def _opposition(hand: HandModel, pose: HandPose, grasp_type: str) -> tuple[np.nd
     return 0.5 * (thumb + target), normalize(target - thumb)
 
 
+def _rodrigues(v: np.ndarray) -> np.ndarray:
+    """Single-vector Rodrigues (the optimiser's hot path; the batched version has more overhead)."""
+    th = float(np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+    if th < 1e-12:
+        return np.eye(3)
+    k = v / th
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(th) * K + (1.0 - np.cos(th)) * (K @ K)
+
+
 def _fingers_pose(pose0: HandPose, curls: dict[str, float]) -> HandPose:
     return HandPose({f: (close_toward(pose0, f, curls[f]) if f in curls else pose0.angles[f]) for f in FINGER_ORDER})
 
@@ -169,7 +179,7 @@ def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng
         return cache[key]
 
     def residuals(x):
-        R = axis_angle_to_matrix(x[:3]) @ R0
+        R = _rodrigues(x[:3]) @ R0
         t = t0 + x[3:6]
         Jl, Pl = fk(x)
         J = Jl @ R.T + t

@@ -130,8 +130,8 @@ def load_episode(path: str | os.PathLike, validate: bool = True) -> Episode:
     if "__attrs__" not in raw:
         raise DatasetError(path, "__attrs__", "missing")
     try:
-        attrs = json.loads(str(raw.pop("__attrs__")))
-        extra = json.loads(str(raw.pop("__extra__", np.array("{}"))))
+        attrs = json.loads(str(raw.pop("__attrs__").reshape(-1)[0]))
+        extra = json.loads(str(raw.pop("__extra__", np.array(["{}"])).reshape(-1)[0]))
     except json.JSONDecodeError as e:
         raise DatasetError(path, "__attrs__", f"invalid JSON: {e}") from e
     truth = {k[len("truth/"):]: v for k, v in raw.items() if k.startswith("truth/")}

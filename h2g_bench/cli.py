@@ -1,0 +1,266 @@
+"""The ``h2g-bench`` command line.
+
+Exit codes: 0 success, 1 a run finished but something failed to be written, 2 bad input or a
+command that is not available yet (it says so; it never pretends).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from h2g_bench import __version__
+
+
+class CLIError(Exception):
+    """A user-facing error: printed without a traceback, exit status 2."""
+
+
+def _default_workers() -> int:
+    import os
+
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+# ----------------------------------------------------------------------------- data
+def cmd_data_generate(a: argparse.Namespace) -> int:
+    from h2g_bench.data.suites import SUITES, build_dataset, suite_root
+
+    if a.suite not in SUITES:
+        raise CLIError(f"unknown suite '{a.suite}'; known: {', '.join(SUITES)}")
+    root = Path(a.out) if a.out else suite_root(a.suite, a.seed)
+    build_dataset(root, a.suite, a.seed, workers=a.workers or _default_workers(), progress=not a.quiet)
+    meta = json.loads((root / "dataset.json").read_text())
+    print(f"dataset: {root}\ncounts: {json.dumps(meta['counts'])}\nhash: {meta['content_hash']}")
+    return 0
+
+
+def _open_dataset(a: argparse.Namespace):
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.data.suites import ensure_suite
+
+    root = Path(a.dataset) if getattr(a, "dataset", None) else ensure_suite(a.suite, a.seed,
+                                                                             workers=_default_workers())
+    return Dataset(root)
+
+
+def cmd_data_stats(a: argparse.Namespace) -> int:
+    from h2g_bench.data.stats import dataset_stats, write_stats_png
+
+    ds = _open_dataset(a)
+    text, stats = dataset_stats(ds)
+    print(text)
+    if a.png:
+        write_stats_png(ds, Path(a.png))
+        print(f"wrote {a.png}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(stats, indent=2, sort_keys=True))
+    return 0
+
+
+def cmd_data_validate(a: argparse.Namespace) -> int:
+    from h2g_bench.data.schema import DatasetError
+
+    ds = _open_dataset(a)
+    ds.verify()
+    n = 0
+    for eid in ds.episode_ids():
+        try:
+            ds.load(eid)
+        except DatasetError as e:
+            raise CLIError(str(e)) from e
+        n += 1
+    print(f"{ds.root}: {n} episodes valid; hashes match")
+    return 0
+
+
+def cmd_data_show(a: argparse.Namespace) -> int:
+    ds = _open_dataset(a)
+    if a.episode not in ds.rows:
+        raise CLIError(f"episode '{a.episode}' is not in {ds.root}")
+    ep = ds.load(a.episode)
+    print(json.dumps({"manifest": ds.rows[a.episode], "attrs": ep.attrs, "extra": ep.extra,
+                      "shapes": {k: list(v.shape) for k, v in ep.arrays.items()}}, indent=2, sort_keys=True,
+                     default=str))
+    return 0
+
+
+def cmd_data_import(a: argparse.Namespace) -> int:
+    raise CLIError("`h2g-bench data import` is not built yet (planned: a documented folder layout of real "
+                   "recordings → the episode format). Use `data generate` for now.")
+
+
+# ----------------------------------------------------------------------------- methods / train
+def cmd_methods(a: argparse.Namespace) -> int:
+    from h2g_bench.registry import discover
+
+    for name, cls in sorted(discover().items()):
+        doc = (cls.__doc__ or sys.modules[cls.__module__].__doc__ or "").strip().splitlines()
+        print(f"{name:24s} {'learned' if getattr(cls, 'learned', False) else 'non-learned':12s} "
+              f"{doc[0] if doc else ''}")
+    return 0
+
+
+def cmd_train(a: argparse.Namespace) -> int:
+    from h2g_bench.registry import get_method_class
+
+    cls = get_method_class(a.method)
+    if not getattr(cls, "learned", False):
+        raise CLIError(f"method '{a.method}' has nothing to train (it is not a learned method)")
+    raise CLIError(f"training for '{a.method}' is not built yet")
+
+
+# ----------------------------------------------------------------------------- run / leaderboard
+def cmd_run(a: argparse.Namespace) -> int:
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.data.suites import ensure_suite
+    from h2g_bench.leaderboard import summary_table
+    from h2g_bench.registry import get_method_class
+    from h2g_bench.runner import RunExistsError, RunSpec, run
+
+    get_method_class(a.method)  # fail fast on an unknown name, before generating data
+    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, workers=a.workers)
+    ds = Dataset(root)
+    if a.split not in ds.splits():
+        raise CLIError(f"split '{a.split}' not in {root} (has: {', '.join(ds.splits())})")
+    episodes = ds.episode_ids(a.split, include_flagged=False)
+    if a.limit:
+        episodes = episodes[: a.limit]
+    spec = RunSpec(method=a.method, suite=a.suite, split=a.split, seed=a.seed, checkpoint=a.checkpoint,
+                   dataset_root=str(root), timeout_s=a.timeout)
+    try:
+        path, rows = run(spec, episodes=episodes, out=Path(a.out), workers=a.workers, executor=a.executor,
+                         resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
+    except RunExistsError as e:
+        raise CLIError(str(e)) from e
+    print(f"\n{a.method} on {a.suite}/{a.split} (seed {a.seed}) → {path}")
+    print(summary_table(rows))
+    return 0
+
+
+def cmd_leaderboard(a: argparse.Namespace) -> int:
+    from h2g_bench.leaderboard import write_leaderboard
+
+    try:
+        written = write_leaderboard(a.runs, a.out, suite=a.suite, plots=not a.no_plots)
+    except FileNotFoundError as e:
+        raise CLIError(str(e)) from e
+    for p in written.values():
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_render(a: argparse.Namespace) -> int:
+    from h2g_bench.render import render_episode
+
+    ds = _open_dataset(a)
+    if a.episode not in ds.rows:
+        raise CLIError(f"episode '{a.episode}' is not in {ds.root}")
+    out = render_episode(ds, a.episode, a.method, Path(a.output), camera=a.camera, checkpoint=a.checkpoint,
+                         plan_file=a.plan)
+    print(f"wrote {out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="h2g-bench", description="Hand-to-gripper transfer benchmark (CosmoH2G) on a "
+                                "simulated Galaxea R1 Lite.")
+    p.add_argument("--version", action="version", version=f"h2g-bench {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def suite_args(q, dataset: bool = True):
+        q.add_argument("--suite", default="mini", help="mini (default), full or smoke")
+        q.add_argument("--data-seed", dest="seed", type=int, default=0, help="generator seed of the suite")
+        if dataset:
+            q.add_argument("--dataset", help="a dataset folder instead of the suite's cached one")
+
+    d = sub.add_parser("data", help="generate, inspect and validate datasets")
+    dsub = d.add_subparsers(dest="data_command", required=True)
+    g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)")
+    suite_args(g, dataset=False)
+    g.add_argument("--workers", type=int, default=0, help="processes (default: min(2, cores))")
+    g.add_argument("--out", help="output folder (default: the cache)")
+    g.add_argument("--quiet", action="store_true")
+    g.set_defaults(func=cmd_data_generate)
+    s = dsub.add_parser("stats", help="counts, category mix, similarity and rotation-range histograms")
+    suite_args(s)
+    s.add_argument("--png", help="write the histograms (paper Fig. 2 style) to this PNG")
+    s.add_argument("--json", help="write the statistics as JSON")
+    s.set_defaults(func=cmd_data_stats)
+    v = dsub.add_parser("validate", help="check every file against the schema and the hashes")
+    suite_args(v)
+    v.set_defaults(func=cmd_data_validate)
+    sh = dsub.add_parser("show", help="print one episode's metadata and array shapes")
+    sh.add_argument("episode")
+    suite_args(sh)
+    sh.set_defaults(func=cmd_data_show)
+    im = dsub.add_parser("import", help="import real recordings (not built yet)")
+    im.add_argument("source")
+    im.set_defaults(func=cmd_data_import)
+
+    m = sub.add_parser("methods", help="list installed transfer methods (built-in and plug-ins)")
+    m.set_defaults(func=cmd_methods)
+
+    t = sub.add_parser("train", help="train a learned method")
+    t.add_argument("--method", required=True)
+    t.add_argument("--config", default="cpu")
+    suite_args(t)
+    t.set_defaults(func=cmd_train)
+
+    r = sub.add_parser("run", help="evaluate a method on a suite split")
+    r.add_argument("--method", required=True)
+    suite_args(r)
+    r.add_argument("--split", default="test", help="test (default), hand-scale, viewpoint, val, train")
+    r.add_argument("--checkpoint", help="checkpoint folder of a learned method")
+    r.add_argument("--workers", type=int, default=_default_workers())
+    r.add_argument("--executor", choices=("local", "ray"), default="local")
+    r.add_argument("--seed", type=int, default=0, help="evaluation seed (recorded in every row)")
+    r.add_argument("--out", default="runs", help="folder for result rows (default: runs/)")
+    r.add_argument("--resume", action="store_true", help="finish an interrupted run")
+    r.add_argument("--overwrite", action="store_true", help="discard existing rows of this run")
+    r.add_argument("--timeout", type=float, default=300.0, help="per-episode limit in seconds")
+    r.add_argument("--limit", type=int, default=0, help="only the first N episodes (quick trials)")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=cmd_run)
+
+    lb = sub.add_parser("leaderboard", help="aggregate rows into leaderboard.csv and the paper's tables")
+    lb.add_argument("--runs", default="runs")
+    lb.add_argument("--out", default="leaderboard")
+    lb.add_argument("--suite", default=None)
+    lb.add_argument("--no-plots", action="store_true")
+    lb.set_defaults(func=cmd_leaderboard)
+
+    rd = sub.add_parser("render", help="render an episode executed by a method to a video")
+    rd.add_argument("--episode", required=True)
+    rd.add_argument("--method", default="oracle")
+    rd.add_argument("--checkpoint")
+    rd.add_argument("--plan", help="a plan .npz (GripperPlan.to_arrays) instead of a method")
+    rd.add_argument("--camera", default="third_person")
+    rd.add_argument("-o", "--output", default="episode.mp4")
+    suite_args(rd)
+    rd.set_defaults(func=cmd_render)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from h2g_bench.data.schema import DatasetError
+    from h2g_bench.registry import UnknownMethodError
+    from h2g_bench.sim.assets import MeshError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (CLIError, DatasetError, MeshError, UnknownMethodError, ValueError) as e:
+        print(f"h2g-bench: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("h2g-bench: interrupted; finished rows are kept (rerun with --resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Dataset statistics: counts, category mix, pair similarity and rotation range (paper Fig. 2)."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from h2g_bench.data.io import Dataset, atomic_write_bytes
+from h2g_bench.data.objects import CATEGORY_SHARES
+
+
+def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
+    rows = list(ds.rows.values())
+    objects = {r["object_id"]: r["category"] for r in rows}
+    n_obj = len(objects)
+    cat = {c: sum(1 for v in objects.values() if v == c) for c in CATEGORY_SHARES}
+    sim = np.array([float(r["pair_similarity"]) for r in rows])
+    rot = np.array([float(r["rotation_deg"]) for r in rows])
+    splits = {s: sum(1 for r in rows if r["split"] == s) for s in sorted({r["split"] for r in rows})}
+    grasp = {}
+    for r in rows:
+        grasp[r["grasp_type"]] = grasp.get(r["grasp_type"], 0) + 1
+    stats = {
+        "episodes": len(rows), "objects": n_obj, "splits": splits,
+        "flagged": sum(1 for r in rows if r["flagged"] == "1"),
+        "category_pct": {c: round(100 * cat[c] / max(n_obj, 1), 2) for c in cat},
+        "category_pct_paper": {c: round(100 * v, 2) for c, v in CATEGORY_SHARES.items()},
+        "pair_similarity": {"mean": float(sim.mean()), "median": float(np.median(sim)), "min": float(sim.min()),
+                            "paper_mean": 0.957, "paper_median": 0.958} if len(sim) else {},
+        "rotation_deg": {"mean": float(rot.mean()), "median": float(np.median(rot)),
+                         "share_over_90": float(np.mean(rot > 90))} if len(rot) else {},
+        "grasp_types": dict(sorted(grasp.items())),
+        "rejections": ds.meta.get("rejections", {}),
+    }
+    lines = [f"dataset {ds.name} ({ds.root})", f"  episodes {len(rows)}, objects {n_obj}, splits {splits}",
+             f"  flagged (oracle replay failed, training only): {stats['flagged']}",
+             "  categories (ours vs paper, % of objects): " + ", ".join(
+                 f"{c} {stats['category_pct'][c]:.1f}/{stats['category_pct_paper'][c]:.1f}" for c in cat)]
+    if len(sim):
+        lines.append(f"  pair similarity: mean {sim.mean():.4f}, median {np.median(sim):.4f} (paper 0.957 / 0.958)")
+        hist, edges = np.histogram(sim, bins=np.linspace(0.9, 1.0, 11))
+        lines.append("  similarity histogram: " + " ".join(f"{e:.2f}:{h}" for e, h in zip(edges[:-1], hist)))
+    if len(rot):
+        hist, edges = np.histogram(rot, bins=np.arange(0, 200, 20))
+        lines.append(f"  object rotation start→end (deg): mean {rot.mean():.1f}, median {np.median(rot):.1f}")
+        lines.append("  rotation histogram: " + " ".join(f"{int(e)}-{int(e) + 20}:{h}" for e, h in zip(edges[:-1], hist)))
+    lines.append(f"  grasp types: {stats['grasp_types']}")
+    return "\n".join(lines), stats
+
+
+def write_stats_png(ds: Dataset, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(ds.rows.values())
+    sim = [float(r["pair_similarity"]) for r in rows]
+    rot = [float(r["rotation_deg"]) for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax[0].hist(sim, bins=np.linspace(0.9, 1.0, 21), color="#4c72b0")
+    ax[0].axvline(0.957, color="k", ls="--", label="paper mean 0.957")
+    ax[0].set_title("pair trajectory similarity (retained pairs)")
+    ax[0].legend()
+    ax[1].hist(rot, bins=np.arange(0, 190, 10), color="#dd8452")
+    ax[1].set_title("object rotation, start → end (deg)")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())

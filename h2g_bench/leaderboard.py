@@ -1,0 +1,284 @@
+"""Aggregate result rows into the leaderboard CSV and the paper's Tables 2–8 (Markdown + LaTeX).
+
+Every number carries a 95% interval: Wilson for SR, a seeded percentile bootstrap for the means
+(GOA, TS, TOPA), so the files regenerate byte for byte from the same rows. Our measured numbers
+stand beside the paper's (``resources/paper_tables.csv``, transcribed from the paper); the
+real-robot columns of Table 2 are the paper's only and are marked as not measured.
+
+Aggregation rules (DESIGN §7): SR and TOPA average over all trials, failures included (a failed row
+is scored as if the object had not moved); TS is 0 for a failed row; GOA averages over the rows
+that produced a plan (its n is reported).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from h2g_bench.data.io import atomic_write_bytes, atomic_write_text
+from h2g_bench.metrics import bootstrap_mean, wilson_interval
+
+CSV_COLUMNS = ["method", "suite", "split", "group", "n", "n_ok", "n_failed", "SR_pct", "SR_low", "SR_high",
+               "GOA_deg", "GOA_low", "GOA_high", "GOA_n", "TS", "TS_low", "TS_high", "TOPA_deg", "TOPA_low",
+               "TOPA_high", "plan_s_mean", "total_s_mean", "statuses"]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Where one paper table row comes from in our results."""
+
+    method: str
+    split: str = "test"
+    group_field: str | None = None
+    group: str | None = None
+
+
+TABLE_TITLES = {
+    2: "Table 2 — Comparison to baselines (simulation; real robot from the paper)",
+    3: "Table 3 — Single-stage vs two-stage",
+    4: "Table 4 — Contact map and ending action",
+    5: "Table 5 — Action representation",
+    6: "Table 6 — Stage-II strategy",
+    7: "Table 7 — Generalisation across demonstrators (hand-scale split)",
+    8: "Table 8 — Generalisation across viewpoints (viewpoint split)",
+}
+
+TABLE_MAP: dict[tuple[int, str], Cell] = {
+    (2, "MimicFunc"): Cell("mimicfunc"),
+    (2, "3DFlowAction"): Cell("3dflowaction"),
+    (2, "Im2Flow2Act"): Cell("im2flow2act"),
+    (2, "Track2Act"): Cell("track2act"),
+    (2, "CosmoH2G"): Cell("cosmoh2g"),
+    (3, "Denoising Transformer"): Cell("dit"),
+    (3, "Diffusion Policy"): Cell("diffusion-policy"),
+    (3, "ACT"): Cell("act"),
+    (3, "CosmoH2G"): Cell("cosmoh2g"),
+    (4, "w/o contact map"): Cell("cosmoh2g-no-contact-map"),
+    (4, "w/o ending action"): Cell("cosmoh2g-no-end-action"),
+    (4, "CosmoH2G"): Cell("cosmoh2g"),
+    (5, "Matrix"): Cell("cosmoh2g-matrix"),
+    (5, "Quat"): Cell("cosmoh2g-quat"),
+    (5, "Keypoints (CosmoH2G)"): Cell("cosmoh2g"),
+    (6, "Direct (pos + ori)"): Cell("direct"),
+    (6, "Computed (pos + ori)"): Cell("computed"),
+    (6, "Gen. ori + opt. pos (CosmoH2G)"): Cell("cosmoh2g"),
+    (7, "Original test set"): Cell("cosmoh2g"),
+    (7, "Adult males"): Cell("cosmoh2g", "hand-scale", "demonstrator", "adult_male"),
+    (7, "Adult females"): Cell("cosmoh2g", "hand-scale", "demonstrator", "adult_female"),
+    (7, "Children"): Cell("cosmoh2g", "hand-scale", "demonstrator", "child"),
+    (8, "First-person"): Cell("cosmoh2g", "viewpoint", "viewpoint", "first_person"),
+    (8, "Ego. top-down"): Cell("cosmoh2g", "viewpoint", "viewpoint", "ego_topdown"),
+    (8, "Third-person"): Cell("cosmoh2g", "viewpoint", "viewpoint", "third_person"),
+    (8, "Exo. top-down"): Cell("cosmoh2g", "viewpoint", "viewpoint", "exo_topdown"),
+}
+# Rows of our own (not in the paper) shown under Table 2: the suite's reference methods.
+EXTRA_ROWS = {2: [("Oracle (paired UMI replay; upper bound)", Cell("oracle")),
+                  ("Rule-based retargeting (Phantom-style)", Cell("retarget"))]}
+METRICS = (("GOA_deg", "GOA↓ (°)", 2), ("SR_pct", "SR↑ (%)", 2), ("TS", "TS↑", 4), ("TOPA_deg", "TOPA↓ (°)", 2))
+
+
+def paper_tables() -> pd.DataFrame:
+    with resources.files("h2g_bench.resources").joinpath("paper_tables.csv").open() as f:
+        return pd.read_csv(f)
+
+
+# ----------------------------------------------------------------------------- loading
+def load_rows(runs: str | Path) -> pd.DataFrame:
+    from h2g_bench.runner import read_rows
+
+    runs = Path(runs)
+    rows: list[dict[str, Any]] = []
+    for path in sorted(runs.rglob("*.jsonl")):
+        rows.extend(read_rows(path))
+    if not rows:
+        return pd.DataFrame()
+    df = pd.DataFrame(rows)
+    # one row per key (a resumed or repeated run keeps its first complete row)
+    df = df.drop_duplicates(subset="key", keep="first")
+    return df.sort_values(["method", "suite", "split", "episode_id", "seed"]).reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------- aggregation
+def summarize(g: pd.DataFrame) -> dict[str, Any]:
+    n = len(g)
+    succ = g["success"].fillna(False).astype(bool)
+    sr = wilson_interval(int(succ.sum()), n)
+    goa = bootstrap_mean(pd.to_numeric(g["goa_deg"], errors="coerce").to_numpy(float))
+    ts = bootstrap_mean(pd.to_numeric(g["ts"], errors="coerce").fillna(0.0).to_numpy(float), seed=1)
+    topa = bootstrap_mean(pd.to_numeric(g["topa_deg"], errors="coerce").to_numpy(float), seed=2)
+    statuses = g["status"].value_counts().sort_index()
+
+    def r(x: float, d: int) -> float:
+        return float(round(x, d)) if np.isfinite(x) else float("nan")
+
+    return {
+        "n": n, "n_ok": int((g["status"] == "ok").sum()), "n_failed": int((g["status"] != "ok").sum()),
+        "SR_pct": r(100 * sr.value, 2), "SR_low": r(100 * sr.low, 2), "SR_high": r(100 * sr.high, 2),
+        "GOA_deg": r(goa.value, 2), "GOA_low": r(goa.low, 2), "GOA_high": r(goa.high, 2), "GOA_n": goa.n,
+        "TS": r(ts.value, 4), "TS_low": r(ts.low, 4), "TS_high": r(ts.high, 4),
+        "TOPA_deg": r(topa.value, 2), "TOPA_low": r(topa.low, 2), "TOPA_high": r(topa.high, 2),
+        "plan_s_mean": r(pd.to_numeric(g.get("plan_s"), errors="coerce").mean(), 3) if "plan_s" in g else float("nan"),
+        "total_s_mean": r(pd.to_numeric(g.get("total_s"), errors="coerce").mean(), 3) if "total_s" in g else float("nan"),
+        "statuses": ";".join(f"{k}={v}" for k, v in statuses.items()),
+    }
+
+
+def aggregate(df: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    if df.empty:
+        return pd.DataFrame(columns=CSV_COLUMNS)
+    for (method, suite, split), g in df.groupby(["method", "suite", "split"], sort=True):
+        out.append({"method": method, "suite": suite, "split": split, "group": "all", **summarize(g)})
+        field = {"hand-scale": "demonstrator", "viewpoint": "viewpoint"}.get(split)
+        if field:
+            for val, gg in g.groupby(field, sort=True):
+                out.append({"method": method, "suite": suite, "split": split, "group": f"{field}={val}",
+                            **summarize(gg)})
+    return pd.DataFrame(out, columns=CSV_COLUMNS)
+
+
+def _lookup(agg: pd.DataFrame, cell: Cell, suite: str) -> pd.Series | None:
+    group = "all" if cell.group_field is None else f"{cell.group_field}={cell.group}"
+    m = agg[(agg["method"] == cell.method) & (agg["suite"] == suite) & (agg["split"] == cell.split)
+            & (agg["group"] == group)]
+    return None if m.empty else m.iloc[0]
+
+
+def _fmt(row: pd.Series | None, key: str, digits: int) -> str:
+    if row is None:
+        return "not run"
+    v, lo, hi = row[key], row[key.replace("_pct", "").replace("_deg", "") + "_low"], None
+    base = key.replace("_pct", "").replace("_deg", "")
+    lo, hi = row[f"{base}_low"], row[f"{base}_high"]
+    if not np.isfinite(v):
+        return "–"
+    return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _paper_value(paper: pd.DataFrame, table: int, row: str, key: str, setting: str = "sim") -> str:
+    m = paper[(paper["table"] == table) & (paper["row"] == row) & (paper["setting"] == setting)]
+    if m.empty:
+        return ""
+    v = m.iloc[0][key]
+    digits = 4 if key == "TS" else 2
+    return f"{float(v):.{digits}f}"
+
+
+def render_tables(agg: pd.DataFrame, suite: str) -> tuple[str, str]:
+    """(Markdown, LaTeX) of Tables 2–8: ours [95% CI] beside the paper's value."""
+    paper = paper_tables()
+    md = io.StringIO()
+    tex = io.StringIO()
+    md.write(f"# h2g-bench results vs the CosmoH2G paper (suite `{suite}`)\n\n")
+    md.write("Ours: mean [95% interval] (Wilson for SR, bootstrap for means) measured by this suite in MuJoCo; "
+             "paper: the published simulation numbers. `not run`: no rows for that method yet.\n\n")
+    tex.write("% Generated by `h2g-bench leaderboard`; requires \\usepackage{booktabs}\n")
+    for table in sorted(TABLE_TITLES):
+        rows = [(r, TABLE_MAP[(table, r)]) for r in paper[paper["table"] == table]["row"].drop_duplicates()]
+        rows += EXTRA_ROWS.get(table, [])
+        md.write(f"## {TABLE_TITLES[table]}\n\n")
+        head = ["Method", "n"] + [f"{label} ours" for _, label, _ in METRICS] + [f"{label} paper" for _, label, _ in METRICS]
+        if table == 2:
+            head += ["real robot (paper; not measured): GOA / SR / TS / TOPA"]
+        md.write("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
+        tex.write(f"\n\\begin{{table}}[t]\\centering\\small\n\\caption{{{_tex(TABLE_TITLES[table])}}}\n")
+        tex.write("\\begin{tabular}{l r " + "c" * (2 * len(METRICS)) + "}\n\\toprule\n")
+        tex.write("Method & $n$ & " + " & ".join(f"{_tex(lbl)} ours" for _, lbl, _ in METRICS) + " & "
+                  + " & ".join(f"{_tex(lbl)} paper" for _, lbl, _ in METRICS) + " \\\\\n\\midrule\n")
+        for name, cell in rows:
+            ours = _lookup(agg, cell, suite)
+            n = "0" if ours is None else str(int(ours["n"]))
+            cells = [_fmt(ours, k, d) for k, _, d in METRICS]
+            pap = [_paper_value(paper, table, name, k.replace("_pct", "_pct")) for k, _, _ in METRICS]
+            pap = [p if p else "—" for p in pap]
+            line = [name, n] + cells + pap
+            if table == 2:
+                real = [_paper_value(paper, table, name, k, "real") for k, _, _ in METRICS]
+                line.append(" / ".join(real) if any(real) else "—")
+            md.write("| " + " | ".join(line) + " |\n")
+            tex.write(" & ".join(_tex(x) for x in [name, n] + cells + pap) + " \\\\\n")
+        md.write("\n")
+        tex.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
+    return md.getvalue(), tex.getvalue()
+
+
+def _tex(s: str) -> str:
+    return (str(s).replace("\\", "\\textbackslash{}").replace("&", "\\&").replace("%", "\\%").replace("_", "\\_")
+            .replace("#", "\\#").replace("↓", "$\\downarrow$").replace("↑", "$\\uparrow$").replace("°", "$^\\circ$")
+            .replace("–", "--").replace("—", "---"))
+
+
+def _csv_text(agg: pd.DataFrame) -> str:
+    return agg.to_csv(index=False, float_format="%.6g", lineterminator="\n")
+
+
+def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = None, plots: bool = True) -> dict[str, Path]:
+    out = Path(out)
+    df = load_rows(runs)
+    if df.empty:
+        raise FileNotFoundError(f"no result rows (*.jsonl) under {runs}; run `h2g-bench run --method NAME` first")
+    agg = aggregate(df)
+    suites = sorted(agg["suite"].unique()) if suite is None else [suite]
+    written: dict[str, Path] = {}
+    atomic_write_text(out / "leaderboard.csv", _csv_text(agg))
+    written["csv"] = out / "leaderboard.csv"
+    for s in suites:
+        md, tex = render_tables(agg, s)
+        suffix = "" if len(suites) == 1 else f"_{s}"
+        atomic_write_text(out / f"tables{suffix}.md", md)
+        atomic_write_text(out / f"tables{suffix}.tex", tex)
+        written[f"md{suffix}"] = out / f"tables{suffix}.md"
+        written[f"tex{suffix}"] = out / f"tables{suffix}.tex"
+        if plots:
+            written.update(write_plots(agg, s, out))
+    return written
+
+
+def write_plots(agg: pd.DataFrame, suite: str, out: Path) -> dict[str, Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    test = agg[(agg["suite"] == suite) & (agg["split"] == "test") & (agg["group"] == "all")].sort_values("method")
+    if test.empty:
+        return {}
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
+    for ax, (key, label, _) in zip(axes, METRICS):
+        base = key.replace("_pct", "").replace("_deg", "")
+        v = test[key].to_numpy(float)
+        lo = v - test[f"{base}_low"].to_numpy(float)
+        hi = test[f"{base}_high"].to_numpy(float) - v
+        ax.bar(range(len(v)), v, yerr=[lo, hi], capsize=3, color="#4c72b0")
+        ax.set_xticks(range(len(v)), test["method"], rotation=45, ha="right", fontsize=8)
+        ax.set_title(label)
+    fig.suptitle(f"h2g-bench, suite {suite}, test split (95% intervals)")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    path = out / f"metrics_{suite}.png"
+    atomic_write_bytes(path, buf.getvalue())
+    return {f"png_{suite}": path}
+
+
+def summary_table(rows: list[dict[str, Any]]) -> str:
+    """A terse text table for the end of `h2g-bench run`."""
+    df = pd.DataFrame(rows)
+    s = summarize(df)
+    return (f"n={s['n']} (ok {s['n_ok']}, failed {s['n_failed']}: {s['statuses']})\n"
+            f"  SR   {s['SR_pct']:.2f}%  [{s['SR_low']:.2f}, {s['SR_high']:.2f}]\n"
+            f"  GOA  {s['GOA_deg']:.2f}°  [{s['GOA_low']:.2f}, {s['GOA_high']:.2f}]  (n={s['GOA_n']})\n"
+            f"  TS   {s['TS']:.4f}  [{s['TS_low']:.4f}, {s['TS_high']:.4f}]\n"
+            f"  TOPA {s['TOPA_deg']:.2f}°  [{s['TOPA_low']:.2f}, {s['TOPA_high']:.2f}]")
+
+
+def dump_json(obj: Any) -> str:
+    return json.dumps(obj, indent=2, sort_keys=True)

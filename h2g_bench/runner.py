@@ -1,0 +1,304 @@
+"""``h2g-bench run``: plan, execute and score every episode of a split, resumably and in parallel.
+
+The unit of work is one episode, keyed by (method, checkpoint hash, suite, split, episode, seed);
+its seed is derived from the run seed and the episode id, so results do not depend on the worker
+count or the order in which workers finish. Each finished unit appends one JSON line to the run
+file (a single ``write`` of a complete line, flushed and fsynced); ``--resume`` skips keys already
+present and discards a torn last line, so a killed run never loses or duplicates work.
+
+Failures are rows too: ``method_error`` (the method raised, returned NaN or an empty plan),
+``timeout`` (planning + execution over the per-episode limit), ``ik_failure`` (the arm could not
+follow the plan), ``sim_error`` (the simulator failed). A failed row is scored as if the object
+had not moved: SR from its start position, TOPA from its start orientation, TS = 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import math
+import os
+import platform
+import signal
+import subprocess
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from h2g_bench import __version__
+from h2g_bench.data.generator import derive_seed
+from h2g_bench.plan import PlanError
+
+STATUSES = ("ok", "method_error", "timeout", "ik_failure", "sim_error")
+TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
+
+
+class EpisodeTimeout(Exception):
+    pass
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    method: str
+    suite: str
+    split: str
+    seed: int = 0
+    checkpoint: str | None = None
+    dataset_root: str = ""
+    timeout_s: float = 300.0
+    method_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def key(self, episode_id: str, checkpoint_hash: str) -> str:
+        return "|".join([self.method, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)])
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str:
+    try:
+        root = Path(__file__).resolve().parent.parent
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() if out.returncode == 0 else ""
+    except Exception:
+        return ""
+
+
+@functools.lru_cache(maxsize=1)
+def versions() -> dict[str, str]:
+    import mujoco
+
+    return {"h2g_bench": __version__, "mujoco": mujoco.__version__, "python": platform.python_version()}
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float) -> Iterator[None]:
+    """SIGALRM-based limit (main thread of a process, Unix); a no-op where unavailable."""
+    if seconds <= 0 or not hasattr(signal, "setitimer"):
+        yield
+        return
+    try:
+        old = signal.signal(signal.SIGALRM, _raise_timeout)
+    except ValueError:  # not the main thread
+        yield
+        return
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _raise_timeout(signum, frame):
+    raise EpisodeTimeout()
+
+
+# ----------------------------------------------------------------------------- one episode
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_state(spec: RunSpec):
+    """Per-process cache: the dataset, the method instance and one env (one MuJoCo model at a time)."""
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.envs.place import PlaceEnv
+    from h2g_bench.registry import make_method
+
+    key = (spec.method, spec.checkpoint, spec.dataset_root, json.dumps(spec.method_kwargs, sort_keys=True))
+    if _WORKER.get("key") != key:
+        ds = Dataset(spec.dataset_root)
+        method = make_method(spec.method, spec.checkpoint, **spec.method_kwargs)
+        _WORKER.update(key=key, dataset=ds, method=method, env=PlaceEnv(dataset=ds))
+    return _WORKER["dataset"], _WORKER["method"], _WORKER["env"]
+
+
+def checkpoint_hash_of(method: Any) -> str:
+    fn = getattr(method, "checkpoint_hash", None)
+    return fn() if callable(fn) else ""
+
+
+def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
+    """Plan, execute and score one episode; always returns a row (never raises for a method's fault)."""
+    from h2g_bench.scoring import score_episode
+    from h2g_bench.sim.executor import execute
+
+    ds, method, env = _worker_state(spec)
+    ep = ds.load(episode_id)
+    ep_seed = derive_seed(spec.seed, episode_id)
+    ck = checkpoint_hash_of(method)
+    row: dict[str, Any] = {
+        "key": spec.key(episode_id, ck), "method": spec.method, "checkpoint_hash": ck, "suite": spec.suite,
+        "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
+        "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
+        "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
+        "dataset_hash": ds.hash, "git_commit": git_commit(), **{f"version_{k}": v for k, v in versions().items()},
+    }
+    t0 = time.perf_counter()
+    status, error, metrics, arm = "ok", "", None, ""
+    timings: dict[str, float] = {}
+    plan = None
+    try:
+        with _time_limit(spec.timeout_s):
+            rng = np.random.default_rng(ep_seed)
+            try:
+                demo = ep if getattr(method, "needs_episode", False) else ds.demo(episode_id)
+                plan = method.plan(demo, rng=rng)
+                if plan is None:
+                    raise PlanError("plan() returned None")
+                plan = plan.validate()
+            except EpisodeTimeout:
+                raise
+            except Exception as e:
+                status, error = "method_error", f"{type(e).__name__}: {e}"
+            timings["plan_s"] = time.perf_counter() - t0
+            if status == "ok":
+                try:
+                    res = execute(env, plan, ep, seed=ep_seed % (2**31))
+                    status, error, metrics, arm = res.status, res.error, res.metrics, res.arm
+                    timings.update(res.timings)
+                    if not np.all(np.isfinite(res.trajectory["object_poses"][-1])):
+                        status, error = "sim_error", "object pose became non-finite"
+                except EpisodeTimeout:
+                    raise
+                except Exception as e:
+                    status, error = "sim_error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"
+    except EpisodeTimeout:
+        status, error = "timeout", f"episode exceeded {spec.timeout_s:g} s"
+    if metrics is None or status == "sim_error":
+        start = ep.arrays["object_pose_start"]
+        metrics = score_episode(ep, final_object_pose=start, executed_tcp_positions=np.zeros((0, 3)),
+                                executed_grasp_pose=None,
+                                planned_grasp_pose=plan.grasp_pose if plan is not None and status != "method_error"
+                                else None)
+    timings["total_s"] = time.perf_counter() - t0
+    row.update(status=status, error=error, arm=arm)
+    for k in ("goa_deg", "goa_executed_deg", "success", "ts", "topa_deg", "position_error_m", "dtw_m",
+              "table_width", "ik_failures_plan", "object_dropped"):
+        v = metrics.get(k)
+        if isinstance(v, float | np.floating):
+            v = float(v) if math.isfinite(v) else None
+        elif isinstance(v, np.bool_ | bool):
+            v = bool(v)
+        elif isinstance(v, np.integer):
+            v = int(v)
+        row[k] = v
+    row.update({k: round(v, 4) for k, v in timings.items()})
+    row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return row
+
+
+def _run_episode_star(args: tuple[RunSpec, str]) -> dict[str, Any]:
+    return run_episode(*args)
+
+
+def _worker_init() -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    with contextlib.suppress(Exception):
+        import torch
+
+        torch.set_num_threads(1)
+
+
+# ----------------------------------------------------------------------------- run files
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """Rows of a run file; a torn last line (a killed writer) is ignored."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def append_row(path: Path, row: dict[str, Any]) -> None:
+    line = (json.dumps(row, sort_keys=True) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _repair(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Rewrite a run file with only its complete rows (atomic), dropping a torn tail."""
+    from h2g_bench.data.io import atomic_write_text
+
+    atomic_write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+
+
+def run_file(out: Path, spec: RunSpec) -> Path:
+    name = f"{spec.method}__{spec.split}__seed{spec.seed}.jsonl"
+    return out / spec.suite / name
+
+
+class RunExistsError(RuntimeError):
+    pass
+
+
+def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, executor: str = "local",
+        resume: bool = False, overwrite: bool = False, progress: bool = True,
+        on_row: Callable[[dict[str, Any]], None] | None = None) -> tuple[Path, list[dict[str, Any]]]:
+    from tqdm import tqdm
+
+    path = run_file(out, spec)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    existing = read_rows(path)
+    if existing and not (resume or overwrite):
+        raise RunExistsError(
+            f"{path} already has {len(existing)} rows; pass --resume to finish it or --overwrite to start again")
+    if overwrite and path.exists():
+        path.unlink()
+        existing = []
+    if resume and path.exists():
+        raw_lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+        if len(raw_lines) != len(existing):
+            _repair(path, existing)
+    done = {(r["episode_id"]) for r in existing}
+    todo = [e for e in episodes if e not in done]
+    rows = list(existing)
+    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc=f"{spec.method} on {spec.suite}/{spec.split}",
+               unit="ep", disable=not progress)
+
+    def take(row: dict[str, Any]) -> None:
+        append_row(path, row)
+        rows.append(row)
+        bar.update()
+        bar.set_postfix(SR=f"{np.mean([bool(r['success']) for r in rows]):.2f}")
+        if on_row:
+            on_row(row)
+
+    args = [(spec, e) for e in todo]
+    if executor == "ray":
+        from h2g_bench.ray_backend import run_on_ray
+
+        for row in run_on_ray(args, workers):
+            take(row)
+    elif workers <= 1:
+        for a in args:
+            take(_run_episode_star(a))
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_worker_init, maxtasksperchild=50) as pool:
+            for row in pool.imap_unordered(_run_episode_star, args):
+                take(row)
+    bar.close()
+    return path, rows
+
+
+def comparable(row: dict[str, Any]) -> dict[str, Any]:
+    """A row without its wall-clock fields (what must be identical across reruns and worker counts)."""
+    return {k: v for k, v in row.items() if k not in TIMING_FIELDS}
