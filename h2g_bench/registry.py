@@ -136,6 +136,13 @@ def available_methods() -> list[str]:
 
 
 def get_method_class(name: str) -> type:
+    """A registered name, or ``package.module:Class`` for a method that is not registered at all."""
+    if ":" in name:
+        mod, _, attr = name.partition(":")
+        try:
+            return getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError) as e:
+            raise UnknownMethodError(f"cannot import method '{name}': {e}") from e
     methods = discover()
     if name not in methods:
         raise UnknownMethodError(f"unknown method '{name}'; known methods: {', '.join(sorted(methods))}")

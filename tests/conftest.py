@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+import h2g_bench  # noqa: F401  (first: it selects the headless GL backend before mujoco is imported)
+
 ROOT = Path(__file__).resolve().parent.parent
 TEST_CACHE = Path(os.environ.get("H2G_BENCH_TEST_CACHE", ROOT / ".cache" / "test-cache"))
 os.environ.setdefault("H2G_BENCH_CACHE", str(TEST_CACHE))

@@ -47,7 +47,7 @@ from h2g_bench.data.io import (
 )
 from h2g_bench.data.objects import CATEGORY_SHARES, category_counts, make_object
 from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
-from h2g_bench.sim.assets import cache_dir, obj_bytes
+from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
 
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
@@ -194,6 +194,10 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
     for obj_try in range(6):  # an object on which no task can be built is replaced by a new one
         rng = np.random.default_rng(derive_seed(unit.seed, "mesh", obj_try))
         family, mesh = make_object(unit.category, rng)
+        # validate against exactly what evaluation will load: the mesh as written to disk
+        mesh_path = root / "objects" / unit.object_id / "mesh.obj"
+        atomic_write_bytes(mesh_path, obj_bytes(mesh))
+        mesh = load_mesh(mesh_path)
         asset = ObjectAsset.build(unit.object_id, unit.category, family, mesh, derive_seed(unit.seed, "asset", obj_try),
                                   cfg.object_points)
         rows = []
@@ -233,7 +237,6 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
             break
         rejected["object replaced"] = rejected.get("object replaced", 0) + 1
     assert asset is not None
-    atomic_write_bytes(root / "objects" / unit.object_id / "mesh.obj", obj_bytes(asset.mesh))
     record = {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
               "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": time.perf_counter() - t0}
     atomic_write_json(record_path, record)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from h2g_bench.geometry import interpolate_pose, make_pose, pose_to_pos_quat, slerp
+from h2g_bench.geometry import FLIP_Z, interpolate_pose, make_pose, pose_to_pos_quat, slerp
 from h2g_bench.plan import GripperPlan
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS
@@ -67,24 +67,44 @@ def resample_plan(plan: GripperPlan, dt: float = CONTROL_DT) -> tuple[np.ndarray
     return make_pose(R, pos), plan.closed[idx]
 
 
-def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None) -> tuple[str, dict]:
-    """The arm whose IK follows the plan best (fewest failed checkpoints, then smallest error)."""
+def flipped(plan: GripperPlan) -> GripperPlan:
+    """The same grasp turned 180° about the approach axis (identical for a parallel-jaw gripper)."""
+    P = plan.poses.copy()
+    P[:, :3, :3] = P[:, :3, :3] @ FLIP_Z
+    g = np.asarray(plan.grasp_pose).copy()
+    g[:3, :3] = g[:3, :3] @ FLIP_Z
+    return GripperPlan(poses=P, timestamps=plan.timestamps, closed=plan.closed, arm=plan.arm, grasp_pose=g,
+                       width=plan.width, info=dict(plan.info, flipped=True))
+
+
+def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None,
+               arms: tuple[str, ...] = ARMS) -> tuple[str, bool, dict]:
+    """The arm and grasp symmetry (as planned, or turned 180° about the approach) that IK follows best.
+
+    Fewest failed checkpoints first, then the plan as given over its flip, then the smallest summed
+    error; the symmetric variant matters because the wrist roll limits (±165°) can make one of the
+    two much easier to follow.
+    """
     rng = rng or np.random.default_rng(0)
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
-    checks = [_offset(plan.grasp_pose, -PREGRASP_OFFSET), plan.grasp_pose, *plan.poses[idx]]
     report = {}
-    for arm in ARMS:
-        kin = arm_kinematics(arm)
-        q = None
-        fails, err = 0, 0.0
-        for T in checks:
-            r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng)
-            fails += int(not r.success)
-            err += r.pos_err + 0.1 * r.rot_err
-            q = r.q
-        report[arm] = (fails, err)
-    best = min(ARMS, key=lambda a: report[a])
-    return best, {a: {"ik_failed_checks": f, "ik_error_sum": e} for a, (f, e) in report.items()}
+    for flip in (False, True):
+        p = flipped(plan) if flip else plan
+        checks = [_offset(p.grasp_pose, -PREGRASP_OFFSET), p.grasp_pose, *p.poses[idx]]
+        for arm in arms:
+            kin = arm_kinematics(arm)
+            q = None
+            fails, err = 0, 0.0
+            for T in checks:
+                r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng)
+                fails += int(not r.success)
+                err += r.pos_err + 0.1 * r.rot_err
+                q = r.q
+            report[(arm, flip)] = (fails, err)
+    # the plan as given wins unless the flipped grasp has strictly fewer failed checkpoints
+    arm, flip = min(report, key=lambda k: (report[k][0], k[1], report[k][1]))
+    return arm, flip, {f"{a}{'_flipped' if f else ''}": {"ik_failed_checks": v[0], "ik_error_sum": round(v[1], 5)}
+                       for (a, f), v in report.items()}
 
 
 def _pose_action(T: np.ndarray, grip: float) -> np.ndarray:
@@ -99,7 +119,9 @@ def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None) -> Exe
         raise ValueError("execute() needs an env with control_mode='ee_pose'")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    arm, arm_report = (plan.arm, {}) if plan.arm != "auto" else choose_arm(plan, rng=rng)
+    arm, flip, arm_report = choose_arm(plan, rng=rng, arms=ARMS if plan.arm == "auto" else (plan.arm,))
+    if flip:
+        plan = flipped(plan)
     options = {"episode": episode, "arm": arm}
     if mesh is not None:
         options["mesh"] = mesh

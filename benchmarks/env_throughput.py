@@ -1,0 +1,71 @@
+"""Env ``step()`` cost against bare ``mujoco.mj_step`` on the same model and substeps (issue 3).
+
+Prints a table; not a test. Usage: python benchmarks/env_throughput.py [--steps 400] [--dataset DIR]
+Both loops run on one episode's scene, in one process, one after the other, so the ratio is
+meaningful even though absolute timings vary ±20–30 % on these machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import h2g_bench  # noqa: F401
+from h2g_bench.geometry import pose_to_pos_quat
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--dataset", default=None)
+    ap.add_argument("--suite", default="smoke")
+    args = ap.parse_args()
+    import gymnasium as gym
+    import mujoco
+
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.data.suites import ensure_suite
+
+    ds = Dataset(args.dataset or ensure_suite(args.suite, workers=1))
+    ep = ds.episode_ids("test")[0]
+    rows = []
+    for mode in ("ee_pose", "joint_pos"):
+        env = gym.make("H2G-Place-v0", dataset=ds.root, control_mode=mode, max_episode_steps=10**9)
+        obs, _ = env.reset(seed=0, options={"episode": ep})
+        base = env.unwrapped
+        sim = base.sim
+        if mode == "ee_pose":
+            T = sim.tcp_pose(base.arm)
+            actions = []
+            for i in range(args.steps):  # a slow circle: IK warm-starts like a real plan
+                Ti = T.copy()
+                Ti[:3, 3] += 0.03 * np.array([np.cos(i / 20) - 1, np.sin(i / 20), 0])
+                actions.append(np.concatenate([pose_to_pos_quat(Ti), [1.0]]))
+        else:
+            q = np.concatenate([obs["left_qpos"], [1.0], obs["right_qpos"], [1.0]])
+            actions = [q + 0.05 * np.sin(i / 20) * np.r_[np.ones(6), 0, np.ones(6), 0] for i in range(args.steps)]
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        t_env = time.perf_counter() - t
+        # bare physics on the same model, same substeps, controls set once per control step
+        m, d = sim.model, mujoco.MjData(sim.model)
+        d.qpos[:] = sim.data.qpos
+        d.ctrl[:] = sim.data.ctrl
+        t = time.perf_counter()
+        for _ in range(args.steps):
+            d.ctrl[:] = sim.data.ctrl
+            mujoco.mj_step(m, d, nstep=sim.n_substeps)
+        t_bare = time.perf_counter() - t
+        rows.append((mode, args.steps, sim.n_substeps, t_env / args.steps * 1e3, t_bare / args.steps * 1e3,
+                     t_env / t_bare))
+        env.close()
+    print(f"{'control mode':12s} {'steps':>6s} {'substeps':>8s} {'env ms/step':>12s} {'mj_step ms':>11s} {'ratio':>6s}")
+    for r in rows:
+        print(f"{r[0]:12s} {r[1]:6d} {r[2]:8d} {r[3]:12.3f} {r[4]:11.3f} {r[5]:6.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""Generation throughput, 1 vs 2 worker processes, and the projected time for the full suite (issue 4).
+
+Prints a table; not a test. Usage: python benchmarks/generation.py [--objects 6]
+Each run builds the same first N training-object units of the ``full`` plan into a fresh folder
+(CoACD results are cached per machine, so the first run may pay for decompositions; run twice).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import tempfile
+import time
+from pathlib import Path
+
+import h2g_bench  # noqa: F401
+from h2g_bench.data.generator import GeneratorConfig
+from h2g_bench.data.suites import SUITES, _run_unit, _worker_init, plan_units
+
+
+def run(units, workers: int) -> tuple[float, int]:
+    cfg = GeneratorConfig().to_json()
+    with tempfile.TemporaryDirectory() as d:
+        args = [(u, d, cfg) for u in units]
+        (Path(d) / "units").mkdir()
+        t = time.perf_counter()
+        if workers == 1:
+            recs = [_run_unit(a) for a in args]
+        else:
+            with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+                recs = list(pool.imap_unordered(_run_unit, args))
+        return time.perf_counter() - t, sum(len(r["rows"]) for r in recs)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--objects", type=int, default=6)
+    args = ap.parse_args()
+    units = [u for u in plan_units(SUITES["full"]) if u.object_id.startswith("train")][: args.objects]
+    full_eps = sum(len(u.slots) for u in plan_units(SUITES["full"]))
+    print(f"{'workers':>7s} {'episodes':>8s} {'seconds':>8s} {'episodes/s':>10s} {'full suite (h)':>14s}")
+    base = None
+    for w in (1, 2):
+        sec, n = run(units, w)
+        rate = n / sec
+        base = base or rate
+        print(f"{w:7d} {n:8d} {sec:8.1f} {rate:10.3f} {full_eps / rate / 3600:14.1f}   speed-up {rate / base:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""H2G-Synth: determinism, validity, splits, calibration and the oracle-feasibility definition."""
+
+import numpy as np
+import pytest
+
+from h2g_bench.data.generator import Demonstrator, GeneratorConfig, ObjectAsset, Rejected, derive_seed, generate_episode
+from h2g_bench.data.io import episode_to_arrays, npz_bytes
+from h2g_bench.data.objects import CATEGORY_SHARES, make_object
+from h2g_bench.data.observe import contact_map
+from h2g_bench.data.schema import validate_episode
+from h2g_bench.data.suites import SUITES, plan_units
+from h2g_bench.metrics import trajectory_similarity
+
+
+def _one_episode(seed):
+    rng = np.random.default_rng(7)
+    fam, mesh = make_object("necessities", rng)
+    obj = ObjectAsset.build("obj", "necessities", fam, mesh, 7)
+    for attempt in range(10):
+        try:
+            return generate_episode(obj, Demonstrator("D01", "adult_male", 0.19), "exo_topdown", "e",
+                                    derive_seed(seed, attempt), GeneratorConfig())
+        except Rejected:
+            continue
+    pytest.skip("no episode in 10 attempts for this object")
+
+
+def test_same_seed_same_bytes():
+    a, b = _one_episode(1), _one_episode(1)
+    assert npz_bytes(episode_to_arrays(a)) == npz_bytes(episode_to_arrays(b))
+
+
+def test_every_smoke_episode_is_valid_and_consistent(smoke):
+    for eid in smoke.episode_ids():
+        ep = smoke.load(eid)  # schema-validated on load
+        validate_episode(ep)
+        a, b = ep.attrs["grasp_index"], ep.attrs["release_index"]
+        umi = ep.arrays["gripper_poses"][a : b + 1, :3, 3]
+        ts = trajectory_similarity(umi, ep.manipulation_contact_centre())
+        assert ts == pytest.approx(ep.attrs["pair_similarity"], abs=1e-9)
+        assert ts >= 0.9
+        # the object rests on its start / target pose at the ends of the UMI manipulation
+        np.testing.assert_allclose(ep.truth["object_poses"][0], ep.arrays["object_pose_start"], atol=1e-9)
+
+
+def test_no_object_is_shared_between_train_and_test(smoke):
+    rows = smoke.rows.values()
+    by_split = {}
+    for r in rows:
+        by_split.setdefault(r["split"], set()).add(r["object_id"])
+    train = by_split.get("train", set()) | by_split.get("val", set())
+    for s in ("test", "hand-scale", "viewpoint"):
+        assert not (train & by_split.get(s, set()))
+
+
+@pytest.mark.parametrize("suite", ["mini", "full"])
+def test_category_mix_within_two_points_of_the_paper(suite):
+    units = plan_units(SUITES[suite])
+    for group in ("test", "train"):
+        cats = [u.category for u in units if u.object_id.startswith(group)]
+        for c, share in CATEGORY_SHARES.items():
+            assert abs(100 * cats.count(c) / len(cats) - 100 * share) <= 2.0, (group, c)
+
+
+def test_mini_and_full_share_their_evaluation_splits():
+    mini = [u for u in plan_units(SUITES["mini"]) if u.object_id.startswith("test")]
+    full = [u for u in plan_units(SUITES["full"]) if u.object_id.startswith("test")]
+    assert mini == full
+    slots = [s for u in mini for s in u.slots]
+    assert sum(s.split == "test" for s in slots) == 186 and len(mini) == 40
+    assert sum(s.split == "hand-scale" for s in slots) == 36
+    assert sum(s.split == "viewpoint" for s in slots) == 80
+
+
+def test_contact_map_matches_the_formula_on_a_hand_made_case():
+    obj = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.05, 0, 0]])
+    hand = np.array([[0.0, 0, 0.005]])
+    m = contact_map(obj, hand, d_max=0.02)
+    d = np.linalg.norm(obj - hand, axis=1)
+    np.testing.assert_allclose(m, np.clip(1 - d / 0.02, 0, 1))
+    assert m[0] == pytest.approx(0.75) and m[2] == 0.0
+
+
+def test_observed_hand_has_the_configured_noise(smoke):
+    errs = []
+    for eid in smoke.episode_ids():
+        ep = smoke.load(eid)
+        if ep.demonstrator == "child":
+            continue  # the estimator's shape prior also rescales children's hands
+        d = np.linalg.norm(ep.arrays["hand_keypoints"] - ep.truth["hand_keypoints"], axis=-1)
+        errs.append(d.mean())
+    mean_mm = 1000 * float(np.mean(errs))
+    # articulation ~6 mm + placement (4 mm lateral, 10 mm depth) + jitter: ~8–16 mm per joint
+    assert 5.0 < mean_mm < 25.0
+
+
+def test_oracle_succeeds_on_every_evaluation_episode_of_smoke(smoke):
+    for split in ("test", "hand-scale", "viewpoint"):
+        for eid in smoke.episode_ids(split):
+            assert smoke.rows[eid]["flagged"] == "0"
+            rec = smoke.load(eid).extra["oracle_replay"]
+            assert rec["valid"] and rec["success"]

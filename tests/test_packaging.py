@@ -1,0 +1,61 @@
+import importlib
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from h2g_bench.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_envs_and_methods_live_in_the_package_namespace():
+    import h2g_bench.envs
+    import h2g_bench.methods
+
+    assert Path(h2g_bench.envs.__file__).parent.name == "envs"
+    assert Path(h2g_bench.methods.__file__).parent.name == "methods"
+    assert importlib.util.find_spec("envs") is None or "site-packages" not in str(importlib.util.find_spec("envs"))
+
+
+def test_every_subpackage_is_listed_in_pyproject():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(cfg["packages"])
+    dirs = cfg["package-dir"]
+    found = set()
+    for pkg, d in dirs.items():
+        for init in (ROOT / d).rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT / d)
+            found.add(".".join([pkg, *rel.parts]) if rel.parts else pkg)
+    # sub-packages of a mapped package inherit the mapping but must still be listed for wheels
+    assert found <= listed, f"missing from pyproject packages: {sorted(found - listed)}"
+
+
+def test_version_and_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and "h2g-bench" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for group in ("data", "train", "run", "leaderboard", "render", "methods"):
+        assert group in out
+
+
+def test_unbuilt_commands_say_so_and_fail(capsys):
+    assert main(["data", "import", "somewhere"]) == 2
+    assert "not built yet" in capsys.readouterr().err
+    assert main(["train", "--method", "oracle"]) == 2
+
+
+def test_unknown_method_exits_nonzero_and_lists_methods(capsys):
+    assert main(["run", "--method", "nope", "--dataset", "/nonexistent"]) == 2
+    assert "oracle" in capsys.readouterr().err
+
+
+def test_console_script_is_installed():
+    exe = Path(sys.executable).parent / "h2g-bench"
+    out = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith("h2g-bench ")

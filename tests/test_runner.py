@@ -1,0 +1,103 @@
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from h2g_bench.leaderboard import aggregate, render_tables, write_leaderboard
+from h2g_bench.runner import RunExistsError, RunSpec, comparable, read_rows, run
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+
+def _spec(smoke, method, **kw):
+    return RunSpec(method=method, suite="smoke", split="test", seed=0, dataset_root=str(smoke.root), **kw)
+
+
+def test_fault_injection_every_failure_becomes_a_row(smoke, tmp_path):
+    eps = smoke.episode_ids("test")
+    path, rows = run(_spec(smoke, "faulty_methods:Faulty", timeout_s=2.0), episodes=eps, out=tmp_path,
+                     progress=False)
+    assert len(rows) == len(eps) == len(read_rows(path))
+    by = {r["episode_id"]: r for r in rows}
+    statuses = {r["status"] for r in rows}
+    assert statuses <= {"method_error", "timeout"} and "method_error" in statuses
+    for r in rows:
+        assert r["success"] in (True, False) and r["topa_deg"] is not None  # scored as "object not moved"
+        assert r["ts"] == 0.0
+        if r["status"] == "method_error":
+            assert any(s in r["error"] for s in ("boom", "non-finite", "empty"))
+    assert any(r["status"] == "timeout" for r in by.values()) or len(eps) < 3
+
+
+def test_one_and_two_workers_give_identical_rows(smoke, tmp_path):
+    eps = smoke.episode_ids("test")
+    _, a = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path / "a", workers=1, progress=False)
+    _, b = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path / "b", workers=2, progress=False)
+    key = lambda r: r["episode_id"]  # noqa: E731
+    assert [comparable(r) for r in sorted(a, key=key)] == [comparable(r) for r in sorted(b, key=key)]
+    assert all(r["status"] == "ok" and r["success"] for r in a)
+
+
+def test_killed_run_resumes_to_the_same_rows(smoke, tmp_path):
+    eps = smoke.episode_ids("test")
+    spec = _spec(smoke, "faulty_methods:Replay")
+    _, full = run(spec, episodes=eps, out=tmp_path / "full", progress=False)
+
+    class Kill(Exception):
+        pass
+
+    count = {"n": 0}
+
+    def die(_row):
+        count["n"] += 1
+        if count["n"] == 2:
+            raise Kill()
+
+    with pytest.raises(Kill):
+        run(spec, episodes=eps, out=tmp_path / "part", progress=False, on_row=die)
+    part_file = next((tmp_path / "part").rglob("*.jsonl"))
+    with open(part_file, "a") as f:
+        f.write('{"key": "torn')  # a writer killed mid-line
+    with pytest.raises(RunExistsError):
+        run(spec, episodes=eps, out=tmp_path / "part", progress=False)
+    _, resumed = run(spec, episodes=eps, out=tmp_path / "part", resume=True, progress=False)
+    key = lambda r: r["episode_id"]  # noqa: E731
+    assert [comparable(r) for r in sorted(resumed, key=key)] == [comparable(r) for r in sorted(full, key=key)]
+    assert len(read_rows(part_file)) == len(eps)  # nothing duplicated, torn line gone
+
+
+def _fixed_rows():
+    rows = []
+    for i in range(10):
+        rows.append({"key": f"cosmoh2g|x|mini|test|e{i}|0", "method": "cosmoh2g", "suite": "mini", "split": "test",
+                     "episode_id": f"e{i}", "seed": 0, "status": "ok" if i < 9 else "method_error",
+                     "success": i < 8, "goa_deg": float(i) if i < 9 else None, "ts": 0.9 if i < 9 else 0.0,
+                     "topa_deg": 10.0 + i, "demonstrator": "adult_male", "viewpoint": "exo_topdown",
+                     "plan_s": 0.1, "total_s": 1.0})
+    return rows
+
+
+def test_table_rendering_from_fixed_rows_matches_expected_text(tmp_path):
+    agg = aggregate(pd.DataFrame(_fixed_rows()))
+    row = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "all")].iloc[0]
+    assert row["n"] == 10 and row["SR_pct"] == 80.0 and row["GOA_n"] == 9 and row["GOA_deg"] == 4.0
+    assert row["TOPA_deg"] == 14.5 and row["n_failed"] == 1
+    md, tex = render_tables(agg, "mini")
+    line = next(ln for ln in md.splitlines() if ln.startswith("| CosmoH2G | 10 |"))
+    assert line.startswith(f"| CosmoH2G | 10 | 4.00 [{row['GOA_low']:.2f}, {row['GOA_high']:.2f}] | "
+                           f"80.00 [{row['SR_low']:.2f}, {row['SR_high']:.2f}] |")
+    assert "| 7.53 | 83.87 | 0.9672 | 10.27 |" in line  # the paper's numbers beside ours
+    assert "| MimicFunc | 0 | not run |" in md
+    assert "\\toprule" in tex and "CosmoH2G & 10 & 4.00" in tex
+
+
+def test_leaderboard_regenerates_byte_for_byte(tmp_path):
+    runs = tmp_path / "runs" / "mini"
+    runs.mkdir(parents=True)
+    (runs / "cosmoh2g__test__seed0.jsonl").write_text("".join(json.dumps(r) + "\n" for r in _fixed_rows()))
+    a = write_leaderboard(tmp_path / "runs", tmp_path / "a", plots=False)
+    b = write_leaderboard(tmp_path / "runs", tmp_path / "b", plots=False)
+    for k in a:
+        assert a[k].read_bytes() == b[k].read_bytes()

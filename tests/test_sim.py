@@ -1,0 +1,250 @@
+"""The simulated R1 Lite, its kinematics, objects and H2G-Place-v0."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+
+import h2g_bench  # noqa: F401  (registers the envs)
+from h2g_bench.geometry import geodesic_angle, interpolate_pose, make_pose, pose_to_pos_quat, rot_z
+from h2g_bench.sim.assets import MeshError, convex_decomposition, load_mesh
+from h2g_bench.sim.kinematics import arm_kinematics
+from h2g_bench.sim.robot import ARMS, RobotNames
+from h2g_bench.sim.scene_constants import FRICTION, TABLE_TOP_Z
+from h2g_bench.sim.simulation import Simulation
+
+R_DOWN = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])  # TCP approach straight down, closing along y
+
+
+def test_pinocchio_fk_equals_mujoco_fk():
+    sim = Simulation()
+    rng = np.random.default_rng(0)
+    for arm in ARMS:
+        kin = arm_kinematics(arm)
+        for _ in range(30):
+            q = rng.uniform(kin.lower, kin.upper)
+            sim.data.qpos[sim.qadr[arm]] = q
+            mujoco.mj_kinematics(sim.model, sim.data)
+            assert np.abs(sim.tcp_pose(arm) - kin.fk(q)).max() < 1e-6
+
+
+def test_ik_reaches_random_reachable_poses():
+    rng = np.random.default_rng(1)
+    kin = arm_kinematics("left")
+    ok = 0
+    for _ in range(40):
+        q = rng.uniform(kin.lower, kin.upper)
+        T = kin.fk(q)
+        res = kin.ik(T, rng=rng)
+        if res.success:
+            ok += 1
+            assert np.linalg.norm(kin.fk(res.q)[:3, 3] - T[:3, 3]) < 2e-3
+            assert np.all(res.q >= kin.lower - 1e-9) and np.all(res.q <= kin.upper + 1e-9)
+    assert ok >= 36
+
+
+def test_unreachable_pose_gives_best_effort_not_crash():
+    kin = arm_kinematics("left")
+    res = kin.ik(make_pose(R_DOWN, [2.0, 0.0, 0.5]), restarts=2)
+    assert not res.success and np.all(np.isfinite(res.q)) and res.pos_err > 0.5
+
+
+def _pick_and_place(sim, arm, start, goal, z_grasp, R=R_DOWN):
+    kin = arm_kinematics(arm)
+    q = sim.arm_qpos(arm)
+
+    def goto(T, steps, grip):
+        nonlocal q
+        T0 = sim.tcp_pose(arm)
+        for s in np.linspace(0, 1, steps)[1:]:
+            q = kin.ik(interpolate_pose(T0, T, s), q, restarts=2).q
+            sim.set_arm_target(arm, q)
+            sim.set_gripper(arm, grip)
+            sim.step()
+
+    above = 0.12
+    goto(make_pose(R, [*start, z_grasp + above]), 30, 1)
+    goto(make_pose(R, [*start, z_grasp]), 16, 1)
+    for _ in range(10):
+        sim.set_gripper(arm, 0)
+        sim.step()
+    goto(make_pose(R, [*start, z_grasp + above]), 16, 0)
+    goto(make_pose(R, [*goal, z_grasp + above]), 20, 0)
+    goto(make_pose(R, [*goal, z_grasp + 0.002]), 16, 0)
+    for _ in range(8):
+        sim.set_gripper(arm, 1)
+        sim.step()
+    goto(make_pose(R, [*goal, z_grasp + above]), 10, 1)
+    for _ in range(20):
+        sim.step()
+
+
+@pytest.mark.parametrize("arm,start,goal,yaw", [("left", (0.45, 0.15), (0.40, 0.05), 0.0),
+                                                ("left", (0.40, 0.25), (0.35, 0.15), 0.0),
+                                                ("right", (0.45, -0.15), (0.45, -0.05), np.pi),
+                                                ("right", (0.50, -0.20), (0.40, -0.10), np.pi / 2)])
+def test_scripted_grasp_places_a_5cm_box_within_1cm(arm, start, goal, yaw):
+    # yaw picks the symmetric grasp the arm reaches away from its wrist-roll limit (the executor
+    # does the same choice automatically, see choose_arm)
+    box = trimesh.creation.box([0.05, 0.05, 0.05])
+    sim = Simulation(box, make_pose(None, [*start, TABLE_TOP_Z + 0.025]))
+    _pick_and_place(sim, arm, start, goal, TABLE_TOP_Z + 0.025, R=rot_z(yaw) @ R_DOWN)
+    p = sim.object_pose()[:3, 3]
+    assert np.linalg.norm(p - [*goal, TABLE_TOP_Z + 0.025]) < 0.01
+
+
+def test_pushed_box_slides_the_distance_friction_predicts():
+    box = trimesh.creation.box([0.05, 0.05, 0.05])
+    sim = Simulation(box, make_pose(None, [0.6, -0.45, TABLE_TOP_Z + 0.025]))  # far from the arms
+    sim.step(50)
+    v0 = 0.8
+    a = sim.obj_qadr
+    dof = sim.model.jnt_dofadr[sim.model.joint("object_free").id]
+    x0 = sim.data.qpos[a]
+    sim.data.qvel[dof] = v0
+    sim.step(1500)
+    slid = sim.data.qpos[a] - x0
+    predicted = v0**2 / (2 * FRICTION * 9.81)
+    assert abs(slid - predicted) / predicted < 0.15
+
+
+def test_non_convex_mesh_is_decomposed_and_rests_without_sinking_or_jitter():
+    mug = trimesh.boolean.difference([trimesh.creation.cylinder(0.035, 0.08),
+                                      trimesh.creation.cylinder(0.028, 0.08).apply_translation([0, 0, 0.008])],
+                                     engine="manifold")
+    mug.apply_translation(-mug.center_mass)
+    hulls = convex_decomposition(mug)
+    assert len(hulls) >= 3  # a cup cannot be one convex hull
+    z0 = TABLE_TOP_Z - mug.bounds[0, 2] + 0.002
+    sim = Simulation(mug, make_pose(None, [0.55, -0.4, z0]))
+    sim.step(500)
+    z1 = sim.object_pose()[2, 3]
+    sim.step(500)
+    z2 = sim.object_pose()[2, 3]
+    assert abs(z1 - (z0 - 0.002)) < 0.003  # rests on the table, not sunk
+    assert abs(z2 - z1) < 5e-4 and np.linalg.norm(sim.data.qvel[-6:]) < 0.01  # and stays still
+
+
+def test_broken_mesh_file_is_named(tmp_path):
+    bad = tmp_path / "broken.obj"
+    bad.write_text("this is not a mesh\n")
+    with pytest.raises(MeshError, match="broken.obj"):
+        load_mesh(bad)
+    flat = tmp_path / "flat.obj"
+    flat.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n")
+    with pytest.raises(MeshError, match="flat.obj"):
+        load_mesh(flat)
+    with pytest.raises(MeshError, match="missing.stl"):
+        load_mesh(tmp_path / "missing.stl")
+
+
+# ----------------------------------------------------------------------------- the env
+@pytest.fixture
+def env(smoke_root):
+    e = gym.make("H2G-Place-v0", dataset=smoke_root)
+    yield e
+    e.close()
+
+
+def test_env_passes_gymnasium_checker(smoke_root):
+    from gymnasium.utils.env_checker import check_env
+
+    e = gym.make("H2G-Place-v0", dataset=smoke_root).unwrapped
+    check_env(e, skip_render_check=True)
+    e.close()
+
+
+def test_namespaced_id_and_demo_in_info(env, smoke):
+    e2 = gym.make("h2g_bench/H2G-Place-v0", dataset=smoke.root)
+    ep_id = smoke.episode_ids("test")[0]
+    obs, info = e2.reset(seed=0, options={"episode": ep_id})
+    assert info["episode_id"] == ep_id and "gripper_poses" not in info["demo"].arrays
+    assert e2.observation_space.contains(obs)
+    e2.close()
+
+
+def test_seeded_resets_and_actions_are_deterministic(env, smoke):
+    ep_id = smoke.episode_ids("test")[0]
+
+    def rollout():
+        obs, _ = env.reset(seed=3, options={"episode": ep_id})
+        base = env.unwrapped
+        T = base.sim.tcp_pose(base.arm)
+        out = []
+        for i in range(15):
+            T2 = T.copy()
+            T2[2, 3] -= 0.004 * i
+            obs, *_ = env.step(np.concatenate([pose_to_pos_quat(T2), [1.0]]))
+            out.append(np.concatenate([obs["left_qpos"], obs["right_qpos"], obs["object_pose"]]))
+        return np.array(out), base.sim.get_state()
+
+    a, sa = rollout()
+    b, sb = rollout()
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(sa, sb)
+
+
+def test_rendering_does_not_change_dynamics(smoke):
+    pytest.importorskip("OpenGL")
+    ep_id = smoke.episode_ids("test")[0]
+    states = []
+    for mode in (None, "rgb_array"):
+        e = gym.make("H2G-Place-v0", dataset=smoke.root, render_mode=mode)
+        e.reset(seed=1, options={"episode": ep_id})
+        base = e.unwrapped
+        T = base.sim.tcp_pose(base.arm)
+        for _ in range(10):
+            e.step(np.concatenate([pose_to_pos_quat(T), [0.5]]))
+            frame = e.render()
+            if mode:
+                assert frame.shape == (480, 640, 3) and frame.std() > 1
+        states.append(base.sim.get_state())
+        e.close()
+    np.testing.assert_array_equal(states[0], states[1])
+
+
+def test_bad_actions_raise_and_leave_state_unchanged(env, smoke):
+    env.reset(seed=0, options={"episode": smoke.episode_ids("test")[0]})
+    sim = env.unwrapped.sim
+    before = sim.get_state()
+    for bad in (np.full(8, np.nan), np.zeros(7), np.array([0.4, 0, 1, 0, 0, 0, 0, 1.0])):
+        with pytest.raises(ValueError):
+            env.step(bad)
+    np.testing.assert_array_equal(sim.get_state(), before)
+
+
+def test_unreachable_target_reports_ik_failure(env, smoke):
+    env.reset(seed=0, options={"episode": smoke.episode_ids("test")[0]})
+    _, _, _, _, info = env.step(np.array([2.5, 0.0, 0.5, 1, 0, 0, 0, 1.0]))
+    assert info["ik_failure"] is True
+
+
+def test_joint_position_mode(smoke):
+    e = gym.make("H2G-Place-v0", dataset=smoke.root, control_mode="joint_pos")
+    obs, _ = e.reset(seed=0, options={"episode": smoke.episode_ids("test")[0]})
+    act = np.concatenate([obs["left_qpos"], [1.0], obs["right_qpos"], [1.0]])
+    act[1] += 0.2
+    for _ in range(20):
+        obs, *_ = e.step(act)
+    assert abs(obs["left_qpos"][1] - act[1]) < 0.02
+    e.close()
+
+
+def test_oracle_replay_through_the_executor_succeeds(env, smoke):
+    from h2g_bench.plan import umi_plan
+    from h2g_bench.sim.executor import execute
+
+    ep = smoke.load(smoke.episode_ids("test")[0])
+    res = execute(env, umi_plan(ep), ep, seed=0)
+    m = res.metrics
+    assert res.status == "ok" and m["success"] and m["goa_deg"] < 1e-6
+    assert m["ts"] > 0.85 and m["topa_deg"] < 20
+    traj = res.trajectory
+    assert traj["tcp_poses"].shape[0] == traj["object_poses"].shape[0] > 50
+    assert geodesic_angle(res.trajectory["object_poses"][-1][:3, :3], ep.arrays["object_pose_end"][:3, :3]) < 0.35
+
+
+def test_names_are_consistent():
+    n = RobotNames("left")
+    assert n.joints[0] == "left_arm_joint1" and n.tcp_site == "left_tcp"
