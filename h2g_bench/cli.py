@@ -30,8 +30,8 @@ def cmd_data_generate(a: argparse.Namespace) -> int:
 
     if a.suite not in SUITES:
         raise CLIError(f"unknown suite '{a.suite}'; known: {', '.join(SUITES)}")
-    root = Path(a.out) if a.out else suite_root(a.suite, a.seed)
-    build_dataset(root, a.suite, a.seed, workers=a.workers or _default_workers(), progress=not a.quiet)
+    root = Path(a.out) if a.out else suite_root(a.suite, a.data_seed)
+    build_dataset(root, a.suite, a.data_seed, workers=a.workers or _default_workers(), progress=not a.quiet)
     meta = json.loads((root / "dataset.json").read_text())
     print(f"dataset: {root}\ncounts: {json.dumps(meta['counts'])}\nhash: {meta['content_hash']}")
     return 0
@@ -41,9 +41,16 @@ def _open_dataset(a: argparse.Namespace):
     from h2g_bench.data.io import Dataset
     from h2g_bench.data.suites import ensure_suite
 
-    root = Path(a.dataset) if getattr(a, "dataset", None) else ensure_suite(a.suite, a.seed,
+    root = Path(a.dataset) if getattr(a, "dataset", None) else ensure_suite(a.suite, a.data_seed,
                                                                              workers=_default_workers())
     return Dataset(root)
+
+
+def _dataset_with(a: argparse.Namespace, episode_id: str):
+    ds = _open_dataset(a)
+    if episode_id not in ds.rows:
+        raise CLIError(f"episode '{episode_id}' is not in {ds.root}")
+    return ds
 
 
 def cmd_data_stats(a: argparse.Namespace) -> int:
@@ -77,9 +84,7 @@ def cmd_data_validate(a: argparse.Namespace) -> int:
 
 
 def cmd_data_show(a: argparse.Namespace) -> int:
-    ds = _open_dataset(a)
-    if a.episode not in ds.rows:
-        raise CLIError(f"episode '{a.episode}' is not in {ds.root}")
+    ds = _dataset_with(a, a.episode)
     ep = ds.load(a.episode)
     print(json.dumps({"manifest": ds.rows[a.episode], "attrs": ep.attrs, "extra": ep.extra,
                       "shapes": {k: list(v.shape) for k, v in ep.arrays.items()}}, indent=2, sort_keys=True,
@@ -155,9 +160,7 @@ def cmd_leaderboard(a: argparse.Namespace) -> int:
 def cmd_render(a: argparse.Namespace) -> int:
     from h2g_bench.render import render_episode
 
-    ds = _open_dataset(a)
-    if a.episode not in ds.rows:
-        raise CLIError(f"episode '{a.episode}' is not in {ds.root}")
+    ds = _dataset_with(a, a.episode)
     out = render_episode(ds, a.episode, a.method, Path(a.output), camera=a.camera, checkpoint=a.checkpoint,
                          plan_file=a.plan)
     print(f"wrote {out}")
@@ -173,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def suite_args(q, dataset: bool = True):
         q.add_argument("--suite", default="mini", help="mini (default), full or smoke")
-        q.add_argument("--data-seed", dest="seed", type=int, default=0, help="generator seed of the suite")
+        q.add_argument("--data-seed", dest="data_seed", type=int, default=0, help="generator seed of the suite")
         if dataset:
             q.add_argument("--dataset", help="a dataset folder instead of the suite's cached one")
 

@@ -109,22 +109,20 @@ SCALARS: dict[str, tuple[type, bool]] = {
 }
 
 
-@dataclass
-class Episode:
-    """One paired demonstration, exactly as stored. Arrays in ``arrays``, noise-free in ``truth``."""
+class _Fields:
+    """Attribute access to stored fields (``ep.hand_points``, ``ep.object_id``) plus shared views."""
 
     arrays: dict[str, np.ndarray]
-    truth: dict[str, np.ndarray]
     attrs: dict[str, Any]
-    extra: dict[str, Any] = field(default_factory=dict)  # free-form diagnostics (JSON-serialisable)
+    _missing = "{}"
 
-    def __getattr__(self, name: str) -> Any:  # convenience: ep.hand_points, ep.object_id
+    def __getattr__(self, name: str) -> Any:
         d = self.__dict__
         if "arrays" in d and name in d["arrays"]:
             return d["arrays"][name]
         if "attrs" in d and name in d["attrs"]:
             return d["attrs"][name]
-        raise AttributeError(name)
+        raise AttributeError(self._missing.format(name))
 
     @property
     def id(self) -> str:
@@ -137,6 +135,16 @@ class Episode:
             "T_world_cam": self.arrays["camera_T_world_cam"],
             "image_size": self.arrays["camera_image_size"],
         }
+
+
+@dataclass
+class Episode(_Fields):
+    """One paired demonstration, exactly as stored. Arrays in ``arrays``, noise-free in ``truth``."""
+
+    arrays: dict[str, np.ndarray]
+    truth: dict[str, np.ndarray]
+    attrs: dict[str, Any]
+    extra: dict[str, Any] = field(default_factory=dict)  # free-form diagnostics (JSON-serialisable)
 
     @property
     def grasp_pose(self) -> np.ndarray:
@@ -155,7 +163,7 @@ class Episode:
 
 
 @dataclass
-class Demo:
+class Demo(_Fields):
     """What a transfer method sees: observations of the human demonstration and the object mesh.
 
     It deliberately has no gripper fields and no ``truth``; asking for them raises AttributeError,
@@ -166,25 +174,7 @@ class Demo:
     attrs: dict[str, Any]
     mesh: Any = None  # trimesh.Trimesh in the object frame
 
-    def __getattr__(self, name: str) -> Any:
-        d = self.__dict__
-        if "arrays" in d and name in d["arrays"]:
-            return d["arrays"][name]
-        if "attrs" in d and name in d["attrs"]:
-            return d["attrs"][name]
-        raise AttributeError(f"Demo has no field '{name}' (gripper and truth fields are withheld)")
-
-    @property
-    def id(self) -> str:
-        return str(self.attrs["episode_id"])
-
-    @property
-    def camera(self) -> dict[str, np.ndarray]:
-        return {
-            "K": self.arrays["camera_K"],
-            "T_world_cam": self.arrays["camera_T_world_cam"],
-            "image_size": self.arrays["camera_image_size"],
-        }
+    _missing = "Demo has no field '{}' (gripper and truth fields are withheld)"
 
 
 def _check_array(path: Any, name: str, spec: FieldSpec, value: Any, dims: dict[str, int]) -> None:

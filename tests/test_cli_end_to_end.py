@@ -1,0 +1,54 @@
+"""The user's commands on the smoke suite: run → leaderboard, render, data stats/validate/show."""
+
+import json
+
+import pytest
+
+from h2g_bench.cli import main
+
+
+def test_run_then_leaderboard(smoke, tmp_path, capsys):
+    args = ["run", "--method", "oracle", "--dataset", str(smoke.root), "--suite", "smoke", "--out", str(tmp_path / "runs"),
+            "--workers", "1", "--quiet", "--limit", "2"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "SR" in out and "TOPA" in out
+    assert main(args) == 2  # the same run again without --resume: refused, nothing lost
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 0
+    assert main(["leaderboard", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "lb")]) == 0
+    csv = (tmp_path / "lb" / "leaderboard.csv").read_text()
+    assert csv.startswith("method,suite,split,group,n,") and "oracle,smoke,test,all,2," in csv
+    assert (tmp_path / "lb" / "tables.md").exists() and (tmp_path / "lb" / "metrics_smoke.png").exists()
+
+
+def test_data_commands(smoke, tmp_path, capsys):
+    assert main(["data", "validate", "--dataset", str(smoke.root)]) == 0
+    assert main(["data", "stats", "--dataset", str(smoke.root), "--png", str(tmp_path / "s.png"),
+                 "--json", str(tmp_path / "s.json")]) == 0
+    stats = json.loads((tmp_path / "s.json").read_text())
+    assert stats["episodes"] == len(smoke.rows) and (tmp_path / "s.png").stat().st_size > 1000
+    eid = smoke.episode_ids("test")[0]
+    assert main(["data", "show", eid, "--dataset", str(smoke.root)]) == 0
+    assert main(["data", "show", "no-such-episode", "--dataset", str(smoke.root)]) == 2
+
+
+def test_run_by_suite_name_uses_the_cached_suite(smoke, tmp_path, capsys):
+    # conftest points H2G_BENCH_CACHE at the test cache, where the smoke suite already is
+    assert main(["run", "--method", "retarget", "--suite", "smoke", "--out", str(tmp_path), "--workers", "1",
+                 "--quiet", "--limit", "1", "--seed", "3"]) == 0
+    rows = (tmp_path / "smoke" / "retarget__test__seed3.jsonl").read_text().splitlines()
+    assert len(rows) == 1 and json.loads(rows[0])["seed"] == 3
+
+
+def test_bad_dataset_path_is_a_clear_error(tmp_path, capsys):
+    assert main(["run", "--method", "oracle", "--dataset", str(tmp_path), "--quiet"]) == 2
+    assert "dataset.json" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_render_writes_a_video(smoke, tmp_path):
+    pytest.importorskip("OpenGL")
+    eid = smoke.episode_ids("test")[0]
+    assert main(["render", "--episode", eid, "--dataset", str(smoke.root), "-o", str(tmp_path / "v.gif")]) == 0
+    assert (tmp_path / "v.gif").stat().st_size > 10_000
