@@ -26,3 +26,27 @@ def test_retarget_plans_are_finite_proper_and_inside_the_demo(smoke):
         plan = m.plan(demo, rng=np.random.default_rng(0)).validate()
         assert np.all(np.isfinite(plan.poses)) and is_rotation(plan.poses[:, :3, :3])
         assert demo.hand_timestamps[0] <= plan.timestamps[0] < plan.timestamps[-1] <= demo.hand_timestamps[-1]
+
+
+def test_antipodal_grasps_on_a_box_and_a_cylinder_are_force_closure_and_collision_free():
+    import trimesh
+
+    from h2g_bench.geometry import transform_points
+    from h2g_bench.grasping import gripper_points, sample_antipodal
+    from h2g_bench.sdf import GridSDF
+
+    rng = np.random.default_rng(0)
+    for mesh in (trimesh.creation.box([0.05, 0.04, 0.06]), trimesh.creation.cylinder(0.02, 0.07)):
+        sdf = GridSDF(mesh)
+        grasps = sample_antipodal(mesh, rng, sdf=sdf, n_points=150, n_approach=8)
+        assert len(grasps) > 20
+        cone = np.arctan(0.15)
+        for g in grasps[::7]:
+            axis = (g.contacts[1] - g.contacts[0]) / np.linalg.norm(g.contacts[1] - g.contacts[0])
+            # two-contact force closure: the chord lies inside both friction cones
+            assert np.arccos(np.clip(np.dot(-g.normals[0], axis), -1, 1)) <= cone + 1e-9
+            assert np.arccos(np.clip(np.dot(g.normals[1], axis), -1, 1)) <= cone + 1e-9
+            assert np.allclose(g.T_obj_tcp[:3, 0], axis)
+            fingers, palm = gripper_points(g.width)
+            assert sdf(transform_points(g.T_obj_tcp, fingers)).min() >= 0.001
+            assert sdf(transform_points(g.T_obj_tcp, palm)).min() >= 0.004

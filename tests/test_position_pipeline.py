@@ -1,0 +1,81 @@
+"""The shared position optimisation (paper Eqs. 3–5): each step lowers its objective and keeps its
+constraint on a constructed case."""
+
+import numpy as np
+import trimesh
+from h2g_bench.methods.common.position import (
+    contact_centres,
+    contact_vertices,
+    grasp_objective,
+    optimize_grasp_position,
+    optimize_ik_feasibility,
+    smooth_trajectory,
+    smoothing_objective,
+)
+
+from h2g_bench.geometry import make_pose, transform_points
+from h2g_bench.grasping import gripper_points
+from h2g_bench.grippers import G1
+from h2g_bench.sdf import GridSDF
+from h2g_bench.sim.kinematics import arm_kinematics
+
+R_DOWN = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
+
+
+def test_grasp_optimisation_removes_penetration_and_lowers_its_objective():
+    box = trimesh.creation.box([0.04, 0.05, 0.05])
+    sdf = GridSDF(box)
+    T_obj = make_pose(None, [0.45, 0.1, 0.725])
+    # the fingers close along world y; start 1.5 cm off along y so one finger sits inside the box
+    T = make_pose(R_DOWN, [0.45, 0.115, 0.735])
+    contacts = transform_points(T_obj, np.array([[0, -0.025, 0.0], [0, 0.025, 0.0]]))
+    res = optimize_grasp_position(T, contacts, sdf, T_obj, width=0.05)
+    assert res.objective_after < 0.5 * res.objective_before
+    fingers, palm = gripper_points(0.05, G1, open_margin=0.0)
+    d = sdf(transform_points(np.linalg.inv(T_obj) @ res.pose, np.concatenate([fingers, palm])))
+    assert d.min() > -0.002  # no penetration beyond the SDF grid resolution
+    assert np.allclose(res.pose[:3, :3], T[:3, :3])  # orientation untouched
+
+
+def test_grasp_objective_is_zero_penetration_term_when_clear():
+    sdf = lambda p: np.ones(len(p))  # noqa: E731  (everything outside)
+    pts = np.zeros((4, 3))
+    T = make_pose(R_DOWN, [0, 0, 0])
+    assert grasp_objective(np.zeros(3), T, np.zeros((0, 3)), sdf, pts) == 0.0
+
+
+def test_smoothing_lowers_its_objective_and_keeps_the_endpoints():
+    rng = np.random.default_rng(0)
+    s = np.linspace(0, 1, 40)[:, None]
+    x0 = np.hstack([s * 0.3, 0.05 * np.sin(4 * s), 0.1 * s]) + rng.normal(scale=0.004, size=(40, 3))
+    a, b = x0[0] + 0.002, x0[-1] - 0.002
+    x = smooth_trajectory(x0, a, b, lam_smooth=10, lam_ref=1)
+    np.testing.assert_allclose(x[0], a)
+    np.testing.assert_allclose(x[-1], b)
+    x_init = x0.copy()
+    x_init[0], x_init[-1] = a, b
+    assert smoothing_objective(x, x0, 10, 1) < 0.5 * smoothing_objective(x_init, x0, 10, 1)
+    assert np.abs(x - x0).max() < 0.02  # stays close to the reference curve
+
+
+def test_ik_feasibility_moves_only_unreachable_frames_and_respects_limits():
+    kin = arm_kinematics("left")
+    reachable = [make_pose(R_DOWN, [0.45, 0.15, 0.80 + 0.01 * i]) for i in range(3)]
+    far = make_pose(R_DOWN, [0.45, 0.15, 1.60])  # out of reach above the table
+    poses = np.stack([*reachable, far])
+    res = optimize_ik_feasibility(poses, "left")
+    assert res.reachable[:3].all() and not res.moved[:3].any()
+    np.testing.assert_allclose(res.poses[:3], poses[:3])
+    assert res.moved[3] and res.reachable[3]
+    assert res.poses[3][2, 3] < 1.6
+    assert np.all(res.q >= kin.lower - 1e-9) and np.all(res.q <= kin.upper + 1e-9)
+
+
+def test_contact_centre_follows_the_contact_vertices():
+    rng = np.random.default_rng(1)
+    hand = rng.normal(size=(5, 50, 3)) * 0.05
+    obj = hand[0, :5] + 0.001  # the first five points touch the object in frame 0
+    v = contact_vertices(hand[0], obj)
+    assert set(v.tolist()) >= set(range(5))
+    c = contact_centres(hand, v)
+    np.testing.assert_allclose(c[2], hand[2, v].mean(0))
