@@ -19,8 +19,11 @@ import numpy as np
 import trimesh
 
 from h2g_bench.geometry import make_pose, normalize, transform_points
-from h2g_bench.grippers import UMI, ParallelGripper
+from h2g_bench.grippers import G1, UMI, ParallelGripper
 from h2g_bench.sdf import GridSDF
+from h2g_bench.sim.scene_constants import TABLE_TOP_Z
+
+TABLE_CLEARANCE = 0.002  # m between the lowest finger point and the table top
 
 
 @dataclass
@@ -93,4 +96,80 @@ def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_point
             if np.min(sdf(transform_points(T, palm))) < 0.004:
                 continue
             out.append(Grasp(T, w, np.stack([p1, p2]), np.stack([n1, n2]), quality))
+    return out
+
+
+# ----------------------------------------------------------------------------- table clearance
+def _gripper_outline(gripper) -> tuple[np.ndarray, np.ndarray]:
+    """Corner points of the open fingers and palm in the TCP frame, as base + |x|-scaling by width.
+
+    A point is ``base + sx * (w / 2) * e_x`` where ``sx`` is its side (±1, 0 for the palm).
+    """
+    m, th, L, d = 0.01, gripper.finger_thickness, gripper.finger_length, gripper.finger_depth
+    zs = (-(L - gripper.tcp_depth), gripper.tcp_depth)
+    base, side = [], []
+    for sx in (-1.0, 1.0):
+        for x_off in (0.0, th):
+            for y in (-d / 2, d / 2):
+                for z in zs:
+                    base.append([sx * (m + x_off), y, z])
+                    side.append(sx)
+    pz = -(L - gripper.tcp_depth) - 0.01
+    for x in (-gripper.palm_half_width, gripper.palm_half_width):
+        for y in (-0.02, 0.02):
+            base.append([x, y, pz])
+            side.append(0.0)
+    return np.array(base), np.array(side)
+
+
+_OUTLINES = [_gripper_outline(g) for g in (UMI, G1)]
+
+
+def _lowest_z(W: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Lowest world z of either gripper's outline for TCP poses W (G, 4, 4) and widths (G,)."""
+    W = np.asarray(W).reshape(-1, 4, 4)
+    width = np.asarray(width, float).reshape(-1)
+    low = np.full(len(W), np.inf)
+    for base, side in _OUTLINES:
+        pts = base[None] + (side[None, :, None] * (width[:, None, None] / 2)) * np.array([1.0, 0, 0])
+        z = np.einsum("gj,gpj->gp", W[:, 2, :3], pts) + W[:, 2, 3][:, None]
+        low = np.minimum(low, z.min(axis=1))
+    return low
+
+
+def clears_table(T_world_tcp: np.ndarray, width: float) -> bool:
+    """Both grippers' fingers and palms stay above the table top (the G1 executes the UMI's TCP)."""
+    return bool(_lowest_z(T_world_tcp, np.array([width]))[0] > TABLE_TOP_Z + TABLE_CLEARANCE)
+
+
+def approach_ok(T_world_tcp: np.ndarray) -> bool:
+    """Approach from above or the side (a person does not grasp from under the table)."""
+    return bool(T_world_tcp[2, 2] < 0.25)
+
+
+def table_feasible_grasps(O: np.ndarray, grasps: list[Grasp], max_shift: float = 0.03) -> list[Grasp]:
+    """The grasps usable at object pose O: approach from above or the side, table cleared.
+
+    A grasp whose fingertips would touch the table is backed off along its approach axis (up to
+    ``max_shift``), so the contacts sit deeper on the pads, as when a person grasps a low object
+    with the fingertips just above the table.
+    """
+    if not grasps:
+        return []
+    T = np.stack([g.T_obj_tcp for g in grasps])
+    W = O[None] @ T
+    w = np.array([g.width for g in grasps])
+    zc = W[:, 2, 2]
+    low = _lowest_z(W, w)
+    need = TABLE_TOP_Z + TABLE_CLEARANCE + 1e-4 - low
+    # backing off by s along −z_tcp raises every point by −s·zc (zc < 0 when approaching downward)
+    shift = np.where(need <= 0, 0.0, np.where(zc < -1e-3, need / np.maximum(-zc, 1e-3), np.inf))
+    ok = (zc < 0.25) & (shift <= max_shift)
+    out = []
+    for i in np.flatnonzero(ok):
+        g = grasps[i]
+        if shift[i] > 0:
+            g = Grasp(g.T_obj_tcp @ make_pose(None, [0.0, 0.0, -float(shift[i])]), g.width, g.contacts,
+                      g.normals, g.quality)
+        out.append(g)
     return out

@@ -27,7 +27,7 @@ from h2g_bench.plan import GripperPlan
 ENTRY_POINT_GROUP = "h2g_bench.methods"
 
 # Built-in methods, imported lazily so that `h2g-bench --help` stays fast.
-BUILTIN_MODULES = ("h2g_bench.methods.oracle", "h2g_bench.methods.retarget")
+BUILTIN_MODULES = ("h2g_bench.methods.oracle", "h2g_bench.methods.retarget", "h2g_bench.methods.computed")
 
 
 @runtime_checkable

@@ -1,10 +1,10 @@
 """Method-level checks that need no training."""
 
 import numpy as np
-from h2g_bench.methods.retarget import MANO_TO_OPENPOSE, retarget_frame
 
 from h2g_bench.data.hand import HandModel, open_pose
 from h2g_bench.geometry import is_rotation
+from h2g_bench.methods.retarget import MANO_TO_OPENPOSE, retarget_frame
 from h2g_bench.registry import make_method
 
 
@@ -50,3 +50,14 @@ def test_antipodal_grasps_on_a_box_and_a_cylinder_are_force_closure_and_collisio
             fingers, palm = gripper_points(g.width)
             assert sdf(transform_points(g.T_obj_tcp, fingers)).min() >= 0.001
             assert sdf(transform_points(g.T_obj_tcp, palm)).min() >= 0.004
+
+
+def test_computed_plans_are_finite_proper_rotations_and_start_at_the_object(smoke):
+    m = make_method("computed")
+    for eid in smoke.episode_ids("test")[:3]:
+        demo = smoke.demo(eid)
+        plan = m.plan(demo, rng=np.random.default_rng(0)).validate()
+        assert np.all(np.isfinite(plan.poses)) and is_rotation(plan.poses[:, :3, :3])
+        start = demo.object_pose_start[:3, 3]
+        assert np.linalg.norm(plan.grasp_pose[:3, 3] - start) < 0.12  # the grasp is on the object
+        assert 0.0 <= plan.info["ik_reachable_share"] <= 1.0

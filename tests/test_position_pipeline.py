@@ -3,6 +3,10 @@ constraint on a constructed case."""
 
 import numpy as np
 import trimesh
+
+from h2g_bench.geometry import make_pose, transform_points
+from h2g_bench.grasping import gripper_points
+from h2g_bench.grippers import G1
 from h2g_bench.methods.common.position import (
     contact_centres,
     contact_vertices,
@@ -12,10 +16,6 @@ from h2g_bench.methods.common.position import (
     smooth_trajectory,
     smoothing_objective,
 )
-
-from h2g_bench.geometry import make_pose, transform_points
-from h2g_bench.grasping import gripper_points
-from h2g_bench.grippers import G1
 from h2g_bench.sdf import GridSDF
 from h2g_bench.sim.kinematics import arm_kinematics
 

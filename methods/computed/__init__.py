@@ -1,0 +1,210 @@
+"""``computed``: the paper's "Computed" variant (appendix "Details for the Computed Variant").
+
+No learning: the object's pose sequence is induced from the hand, the gripper is asked to
+reproduce it.
+
+1. Object pose induction: O_t = C_t · C_1⁻¹ · O_1, where C_t is the hand contact pose. We take
+   C_t · C_1⁻¹ as the Kabsch transform of the observed hand points around the contact region
+   between the grasp frame and frame t (the stable-grasp prior).
+2. Boundary poses: K antipodal candidates (our GraspNet stand-in, :mod:`h2g_bench.grasping`) on the
+   object at the start and at the terminal frame, scored by (i) contact-region consistency with the
+   demonstrated contact map, (ii) alignment of the approach axis with the palm normal at the
+   contact centre, (iii) grasp quality; the best candidate that clears the table is kept.
+3. Positions: the shared pipeline — contact centres as initialisation, Eq. 3 at both keyframes,
+   Eq. 4 smoothing (:mod:`h2g_bench.methods.common.position`).
+4. Orientations: SLERP between the boundary orientations, then the intermediate frames are refined
+   by angular smoothness + the tracking loss (the object pose implied by the gripper under the mean
+   boundary relative transform must follow O_t); positions stay fixed during this step (the paper
+   optimises jointly; fixing the already-optimised positions keeps it tractable on a CPU).
+5. IK feasibility: Eq. 5 (shared).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from h2g_bench.data.schema import Demo
+from h2g_bench.geometry import (
+    axis_angle_to_matrix,
+    canonical_grasp,
+    geodesic_angle,
+    invert_pose,
+    kabsch,
+    make_pose,
+    matrix_to_axis_angle,
+    normalize,
+    slerp,
+    transform_points,
+)
+from h2g_bench.grasping import Grasp, sample_antipodal, table_feasible_grasps
+from h2g_bench.methods.common.position import (
+    CONTACT_MAP_TAU,
+    contact_centres,
+    contact_vertices,
+    detect_grasp_window,
+    optimize_grasp_position,
+    optimize_ik_feasibility,
+    smooth_trajectory,
+)
+from h2g_bench.plan import GripperPlan, PlanError
+from h2g_bench.registry import BaseMethod, MethodConfig, register_method
+from h2g_bench.sdf import GridSDF
+
+PALM_IDX = (0, 1, 10)  # MANO order: wrist, index MCP, ring MCP (the palm plane)
+
+
+@dataclass
+class ComputedConfig(MethodConfig):
+    n_candidates: int = 200
+    w_contact: float = 1.0
+    w_orient: float = 1.0
+    w_quality: float = 0.3
+    lam_track_ori: float = 0.5
+    lam_smooth_ori: float = 5.0
+    max_refine_iters: int = 60
+
+
+def induced_object_poses(hand_points: np.ndarray, pose_start: np.ndarray, grasp: int, release: int,
+                         region: np.ndarray) -> np.ndarray:
+    """O_t for t in [grasp, release] by Kabsch of the hand points in ``region``."""
+    ref = hand_points[grasp, region]
+    out = []
+    for t in range(grasp, release + 1):
+        M = kabsch(ref, hand_points[t, region])
+        out.append(M @ pose_start)
+    return np.stack(out)
+
+
+def palm_normal(kp: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    a, b, c = kp[list(PALM_IDX)]
+    n = normalize(np.cross(b - a, c - a))
+    return n if np.dot(toward - a, n) >= 0 else -n
+
+
+def score_grasps(grasps: list[Grasp], T_world_obj: np.ndarray, obj_points: np.ndarray, cmap: np.ndarray,
+                 palm_n: np.ndarray, cfg: ComputedConfig) -> np.ndarray:
+    valid = obj_points[cmap > CONTACT_MAP_TAU]
+    scores = np.full(len(grasps), -np.inf)
+    if not len(grasps):
+        return scores
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(obj_points)
+    for i, g in enumerate(grasps):
+        W = T_world_obj @ g.T_obj_tcp
+        # (i) contact-region consistency: demonstrated contact likelihood under the two fingertips
+        idx = tree.query_ball_point(g.contacts, r=0.01)
+        near = np.unique(np.concatenate([np.asarray(j, dtype=int) for j in idx])) if idx is not None else []
+        consistency = float(cmap[near].mean()) if len(near) else 0.0
+        if len(valid):
+            gap = np.min(np.linalg.norm(valid - g.T_obj_tcp[:3, 3], axis=1))
+            consistency = 0.5 * consistency + 0.5 * float(np.exp(-gap / 0.02))
+        # (ii) approach axis vs the palm normal (world)
+        align = float(np.dot(W[:3, 2], palm_n))
+        scores[i] = cfg.w_contact * consistency + cfg.w_orient * align + cfg.w_quality * g.quality
+    return scores
+
+
+@register_method("computed")
+class ComputedMethod(BaseMethod):
+    """The paper's Computed variant: hand-induced object motion + sampled boundary grasps + SLERP."""
+
+    config_class = ComputedConfig
+
+    def plan(self, demo: Demo, *, rng: np.random.Generator) -> GripperPlan:
+        cfg: ComputedConfig = self.config
+        if demo.mesh is None:
+            raise PlanError("computed needs the object mesh")
+        H = np.asarray(demo.hand_points, dtype=float)
+        kp = np.asarray(demo.hand_keypoints, dtype=float)
+        O1, ON = demo.object_pose_start, demo.object_pose_end
+        obj = np.asarray(demo.object_points, dtype=float)
+        g0, g1 = detect_grasp_window(H, obj, O1, ON)
+        verts = contact_vertices(H[g0], transform_points(O1, obj))
+        if len(verts) < 3:
+            raise PlanError("no hand–object contact found at the grasp frame")
+        centre0 = H[g0, verts].mean(0)
+        region = np.flatnonzero(np.linalg.norm(H[g0] - centre0, axis=1) < 0.04)
+        O_t = induced_object_poses(H, O1, g0, g1, region)
+        O_t[-1] = ON
+        centres = contact_centres(H[g0 : g1 + 1], verts)
+
+        # -- boundary poses -----------------------------------------------------------------
+        sdf = GridSDF(demo.mesh)
+        cands = sample_antipodal(demo.mesh, rng, sdf=sdf, n_points=cfg.n_candidates // 8, n_approach=8)
+        if not cands:
+            raise PlanError("no antipodal grasp found on the object")
+        bounds = []
+        for T_obj, cmap, k, c in ((O1, demo.contact_map_start, g0, centres[0]),
+                                  (ON, demo.contact_map_end, g1, centres[-1])):
+            ok = table_feasible_grasps(T_obj, cands)  # approach from above/side, fingers above the table
+            s = score_grasps(ok, T_obj, obj, np.asarray(cmap, float), palm_normal(kp[k], c), cfg)
+            if not np.isfinite(s).any():
+                raise PlanError("no candidate grasp clears the table")
+            bounds.append((ok[int(np.argmax(s))], T_obj))
+        (gs, _), (ge, _) = bounds
+        Ws, We = O1 @ gs.T_obj_tcp, ON @ ge.T_obj_tcp
+        We[:3, :3] = canonical_grasp(Ws[:3, :3], We[:3, :3])
+
+        # -- positions: Eq. 3 at both keyframes, Eq. 4 in between ------------------------------
+        vs = transform_points(O1, obj[np.asarray(demo.contact_map_start) > CONTACT_MAP_TAU])
+        ve = transform_points(ON, obj[np.asarray(demo.contact_map_end) > CONTACT_MAP_TAU])
+        Ws = optimize_grasp_position(Ws, vs, sdf, O1, width=gs.width).pose
+        We = optimize_grasp_position(We, ve, sdf, ON, width=ge.width).pose
+        x0 = centres.copy()
+        x0 += np.linspace(0, 1, len(x0))[:, None] * (We[:3, 3] - centres[-1]) + \
+            np.linspace(1, 0, len(x0))[:, None] * (Ws[:3, 3] - centres[0])
+        pos = smooth_trajectory(x0, Ws[:3, 3], We[:3, 3])
+
+        # -- orientations: SLERP, then smoothness + object tracking ------------------------
+        n = len(pos)
+        s = np.linspace(0, 1, n)
+        R_init = np.stack([slerp(Ws[:3, :3], We[:3, :3], si) for si in s])
+        rel_s = invert_pose(O1) @ Ws  # gripper in the object frame at the boundaries
+        rel_e = invert_pose(ON) @ We
+        R_rel = slerp(rel_s[:3, :3], rel_e[:3, :3], 0.5)
+        d_rel = 0.5 * (rel_s[:3, 3] + rel_e[:3, 3])
+        R = self._refine(R_init, pos, O_t, R_rel, d_rel, cfg) if n > 2 else R_init
+        P = make_pose(R, pos)
+
+        # -- IK feasibility (Eq. 5) on the arm the executor would pick --------------------------
+        from h2g_bench.sim.executor import choose_arm
+
+        t = np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1]
+        plan = GripperPlan(poses=P, timestamps=t, arm="auto", grasp_pose=P[0])
+        arm, flip, _ = choose_arm(plan, rng=rng)
+        if flip:
+            from h2g_bench.sim.executor import flipped
+
+            plan = flipped(plan)
+        ik = optimize_ik_feasibility(plan.poses, arm, rng=rng)
+        return GripperPlan(poses=ik.poses, timestamps=t, arm=arm, grasp_pose=ik.poses[0],
+                           info={"ik_reachable_share": float(ik.reachable.mean())})
+
+    @staticmethod
+    def _refine(R0: np.ndarray, pos: np.ndarray, O_t: np.ndarray, R_rel: np.ndarray, d_rel: np.ndarray,
+                cfg: ComputedConfig) -> np.ndarray:
+        n = len(R0)
+        free = slice(1, n - 1)
+
+        def unpack(x):
+            R = R0.copy()
+            R[free] = axis_angle_to_matrix(x.reshape(-1, 3)) @ R0[free]
+            return R
+
+        def loss(x):
+            R = unpack(x)
+            logs = matrix_to_axis_angle(np.swapaxes(R[:-1], 1, 2) @ R[1:])
+            smooth = np.sum((logs[:-1] - logs[1:]) ** 2)
+            Ro = R[free] @ R_rel.T
+            t_o = pos[free] - np.einsum("nij,j->ni", R[free], d_rel)
+            track = np.sum((O_t[free, :3, 3] - t_o) ** 2) + cfg.lam_track_ori * np.sum(
+                geodesic_angle(O_t[free, :3, :3], Ro) ** 2)
+            return cfg.lam_smooth_ori * smooth + track
+
+        x0 = np.zeros(3 * (n - 2))
+        res = minimize(loss, x0, method="L-BFGS-B", options={"maxiter": cfg.max_refine_iters})
+        return unpack(res.x if res.fun <= loss(x0) else x0)
