@@ -1,0 +1,54 @@
+"""Checks on the default `mini` suite itself. Generating it takes ~20–35 min on 2 cores, so these run
+only where it already exists (the user cache, or $H2G_BENCH_MINI_DATASET); elsewhere they skip."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from h2g_bench.data.io import Dataset
+from h2g_bench.data.schema import FORMAT_VERSION
+
+
+def _mini_root() -> Path:
+    env = os.environ.get("H2G_BENCH_MINI_DATASET")
+    if env:
+        return Path(env)
+    return Path.home() / ".cache" / "h2g-bench" / "datasets" / f"h2g-synth-mini-v{FORMAT_VERSION}-seed0"
+
+
+@pytest.fixture(scope="module")
+def mini():
+    root = _mini_root()
+    if not (root / "dataset.json").exists():
+        pytest.skip(f"the mini suite is not generated at {root} (h2g-bench data generate --suite mini)")
+    return Dataset(root)
+
+
+@pytest.mark.slow
+def test_oracle_succeeds_on_every_test_episode_of_mini(mini):
+    """The test split's definition: the paired UMI replay succeeds on the simulated robot."""
+    from h2g_bench.envs.place import PlaceEnv
+    from h2g_bench.plan import umi_plan
+    from h2g_bench.sim.executor import execute
+
+    env = PlaceEnv(dataset=mini)
+    ids = mini.episode_ids("test")
+    assert len(ids) >= 150
+    failures = []
+    for eid in ids:
+        ep = mini.load(eid)
+        res = execute(env, umi_plan(ep), ep, seed=0)
+        if not res.metrics["success"]:
+            failures.append(eid)
+    assert not failures, f"oracle failed on {failures}"
+
+
+def test_mini_splits_are_by_object_and_categories_match(mini):
+    rows = list(mini.rows.values())
+    objs = {s: {r["object_id"] for r in rows if r["split"] == s} for s in mini.splits()}
+    assert not (objs["train"] | objs["val"]) & (objs["test"] | objs["hand-scale"] | objs["viewpoint"])
+    assert len(objs["test"]) == 40
+    sims = np.array([float(r["pair_similarity"]) for r in rows])
+    assert sims.min() >= 0.9
