@@ -85,8 +85,9 @@ class GeneratorConfig:
     hand_points: int = 778
     track_points: int = 48
     similarity_threshold: float = 0.9
-    # UMI deviation model, calibrated so that retained pairs have mean similarity ≈ 0.957
-    # (paper); see benchmarks/generation.py for the measurement.
+    # UMI deviation model. Target: retained pairs with mean similarity ≈ 0.957 (paper). Measured on
+    # mini (seed 0): mean 0.943 / median 0.946 — even with no deviation the hand's contact centre
+    # sits ~8 mm from the UMI TCP across the fingers, so the deviations are kept small.
     umi_sigma_pos: float = 0.0035
     umi_sigma_rot_deg: float = 3.5
     umi_speed_range: tuple[float, float] = (0.85, 1.2)
