@@ -59,3 +59,11 @@ def test_console_script_is_installed():
     exe = Path(sys.executable).parent / "h2g-bench"
     out = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.startswith("h2g-bench ")
+
+
+def test_gym_make_without_a_prior_import(smoke_root):
+    code = ("import gymnasium as gym, sys; e = gym.make('h2g_bench:H2G-Place-v0', dataset=sys.argv[1]); "
+            "o, i = e.reset(seed=0); print(i['episode_id'])")
+    out = subprocess.run([sys.executable, "-c", code, str(smoke_root)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().startswith("test-")
