@@ -101,3 +101,15 @@ def test_leaderboard_regenerates_byte_for_byte(tmp_path):
     b = write_leaderboard(tmp_path / "runs", tmp_path / "b", plots=False)
     for k in a:
         assert a[k].read_bytes() == b[k].read_bytes()
+
+
+def test_ray_executor_without_ray_says_how_to_install(smoke, tmp_path):
+    try:
+        import ray  # noqa: F401
+
+        pytest.skip("Ray is installed here; this checks the message shown when it is not")
+    except ImportError:
+        pass
+    with pytest.raises(RuntimeError, match=r"pip install 'h2g-bench\[ray\]'"):
+        run(_spec(smoke, "oracle"), episodes=smoke.episode_ids("test")[:1], out=tmp_path, executor="ray",
+            progress=False)
