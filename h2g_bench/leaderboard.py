@@ -271,7 +271,8 @@ def write_plots(agg: pd.DataFrame, suite: str, out: Path) -> dict[str, Path]:
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
     """A terse text table for the end of `h2g-bench run`."""
-    df = pd.DataFrame(rows)
+    # the same order as the leaderboard, so the bootstrap intervals do not depend on worker timing
+    df = pd.DataFrame(rows).sort_values("episode_id").reset_index(drop=True)
     s = summarize(df)
     return (f"n={s['n']} (ok {s['n_ok']}, failed {s['n_failed']}: {s['statuses']})\n"
             f"  SR   {s['SR_pct']:.2f}%  [{s['SR_low']:.2f}, {s['SR_high']:.2f}]\n"
