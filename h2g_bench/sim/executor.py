@@ -89,6 +89,8 @@ def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator |
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
     report = {}
     for flip in (False, True):
+        if flip and min(report.values())[0] == 0:
+            break  # the plan as given is followed without failure: its flip can only tie and lose
         p = flipped(plan) if flip else plan
         checks = [_offset(p.grasp_pose, -PREGRASP_OFFSET), p.grasp_pose, *p.poses[idx]]
         for arm in arms:
