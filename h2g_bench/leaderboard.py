@@ -13,7 +13,6 @@ that produced a plan (its n is reported).
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -151,12 +150,15 @@ def _lookup(agg: pd.DataFrame, cell: Cell, suite: str) -> pd.Series | None:
     return None if m.empty else m.iloc[0]
 
 
+def _base(key: str) -> str:
+    """Column stem of a metric's interval columns: SR_pct → SR (SR_low, SR_high)."""
+    return key.replace("_pct", "").replace("_deg", "")
+
+
 def _fmt(row: pd.Series | None, key: str, digits: int) -> str:
     if row is None:
         return "not run"
-    v, lo, hi = row[key], row[key.replace("_pct", "").replace("_deg", "") + "_low"], None
-    base = key.replace("_pct", "").replace("_deg", "")
-    lo, hi = row[f"{base}_low"], row[f"{base}_high"]
+    v, lo, hi = row[key], row[f"{_base(key)}_low"], row[f"{_base(key)}_high"]
     if not np.isfinite(v):
         return "–"
     return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
@@ -196,7 +198,7 @@ def render_tables(agg: pd.DataFrame, suite: str) -> tuple[str, str]:
             ours = _lookup(agg, cell, suite)
             n = "0" if ours is None else str(int(ours["n"]))
             cells = [_fmt(ours, k, d) for k, _, d in METRICS]
-            pap = [_paper_value(paper, table, name, k.replace("_pct", "_pct")) for k, _, _ in METRICS]
+            pap = [_paper_value(paper, table, name, k) for k, _, _ in METRICS]
             pap = [p if p else "—" for p in pap]
             line = [name, n] + cells + pap
             if table == 2:
@@ -252,7 +254,7 @@ def write_plots(agg: pd.DataFrame, suite: str, out: Path) -> dict[str, Path]:
         return {}
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
     for ax, (key, label, _) in zip(axes, METRICS):
-        base = key.replace("_pct", "").replace("_deg", "")
+        base = _base(key)
         v = test[key].to_numpy(float)
         lo = v - test[f"{base}_low"].to_numpy(float)
         hi = test[f"{base}_high"].to_numpy(float) - v
@@ -280,6 +282,3 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
             f"  TS   {s['TS']:.4f}  [{s['TS_low']:.4f}, {s['TS_high']:.4f}]\n"
             f"  TOPA {s['TOPA_deg']:.2f}°  [{s['TOPA_low']:.2f}, {s['TOPA_high']:.2f}]")
 
-
-def dump_json(obj: Any) -> str:
-    return json.dumps(obj, indent=2, sort_keys=True)

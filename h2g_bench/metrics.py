@@ -77,12 +77,6 @@ class Estimate:
     high: float
     n: int
 
-    def fmt(self, digits: int = 2, scale: float = 1.0) -> str:
-        if self.n == 0 or not math.isfinite(self.value):
-            return "–"
-        v, lo, hi = self.value * scale, self.low * scale, self.high * scale
-        return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> Estimate:
     """Wilson score interval for a binomial rate; well-behaved at 0 % and 100 %."""

@@ -25,7 +25,6 @@ class GridSDF:
         inside_d = ndimage.distance_transform_edt(inside) * pitch
         # half a voxel shifts the zero crossing onto the surface between voxel centres
         self.values = np.where(inside, -(inside_d - 0.5 * pitch), outside_d - 0.5 * pitch).astype(np.float32)
-        self._grad = np.stack(np.gradient(self.values, pitch), 0)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, dtype=float)
@@ -36,8 +35,3 @@ class GridSDF:
         extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
         return (d + extra).reshape(p.shape[:-1])
 
-    def gradient(self, points: np.ndarray) -> np.ndarray:
-        p = np.asarray(points, dtype=float)
-        idx = ((p.reshape(-1, 3) - self.origin) / self.pitch).T
-        g = np.stack([ndimage.map_coordinates(self._grad[i], idx, order=1, mode="nearest") for i in range(3)], -1)
-        return g.reshape(p.shape)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from h2g_bench.geometry import axis_angle_to_matrix, rot_x, rot_y, rot_z
+from h2g_bench.geometry import rot_x, rot_y, rot_z
 
 ADULT_REF_LENGTH = 0.193  # m, ANSUR II male mean hand length, the scale of the bone table below
 
@@ -233,8 +233,3 @@ class HandModel:
         self._groups = {(fi, b): np.flatnonzero((self._finger_of == fi) & (self._bone_of == b))
                         for fi in range(len(FINGER_ORDER)) for b in range(3)}
 
-
-def random_rotation_small(rng: np.random.Generator, max_deg: float) -> np.ndarray:
-    v = rng.normal(size=3)
-    v *= np.radians(max_deg) * rng.uniform(0, 1) / max(np.linalg.norm(v), 1e-9)
-    return axis_angle_to_matrix(v)

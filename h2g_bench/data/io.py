@@ -25,7 +25,6 @@ import os
 import tempfile
 import zipfile
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -143,14 +142,6 @@ def load_episode(path: str | os.PathLike, validate: bool = True) -> Episode:
 
 
 # ----------------------------------------------------------------------------- dataset
-@dataclass
-class ManifestRow:
-    values: dict[str, str]
-
-    def __getitem__(self, k: str) -> str:
-        return self.values[k]
-
-
 def write_manifest(path: str | os.PathLike, rows: list[dict[str, Any]]) -> None:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=MANIFEST_COLUMNS, lineterminator="\n")

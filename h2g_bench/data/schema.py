@@ -12,7 +12,6 @@ and raises :class:`DatasetError` naming the file and the field.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -239,6 +238,3 @@ def validate_episode(ep: Episode, path: Any = "<memory>") -> dict[str, int]:
         raise DatasetError(path, "object_track_ids", "index outside object_points")
     return dims
 
-
-def attrs_to_json(attrs: dict[str, Any]) -> str:
-    return json.dumps(attrs, sort_keys=True)
