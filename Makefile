@@ -23,15 +23,9 @@ $(STAMP): $(BIN)/python pyproject.toml
 setup: $(STAMP)
 
 ## The main job: evaluate a method on the default suite (generates the suite's data on first use).
-## Until a method is available (CosmoH2G is not built yet) it says so and runs the oracle instead.
+## CosmoH2G runs from the checkpoint shipped in methods/cosmoh2g/checkpoints/ (no training needed).
 run: $(STAMP)
-	@if $(BIN)/h2g-bench methods | grep -q "^$(METHOD) "; then \
-		$(BIN)/h2g-bench run --method $(METHOD) --suite $(SUITE) --resume; \
-	else \
-		echo "h2g-bench: method '$(METHOD)' is not built yet; running the most complete pipeline that exists:"; \
-		echo "           the oracle (paired UMI replay) through generate -> plan -> execute -> score."; \
-		$(BIN)/h2g-bench run --method oracle --suite $(SUITE) --resume; \
-	fi
+	$(BIN)/h2g-bench run --method $(METHOD) --suite $(SUITE) --resume
 
 ## The test suite (slow tests included; CI runs exactly this).
 test: $(STAMP)

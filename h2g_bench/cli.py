@@ -109,12 +109,23 @@ def cmd_methods(a: argparse.Namespace) -> int:
 
 
 def cmd_train(a: argparse.Namespace) -> int:
+    from h2g_bench.data.suites import ensure_suite
+    from h2g_bench.learning.fit import fit_method, parse_overrides
     from h2g_bench.registry import get_method_class
 
     cls = get_method_class(a.method)
     if not getattr(cls, "learned", False):
         raise CLIError(f"method '{a.method}' has nothing to train (it is not a learned method)")
-    raise CLIError(f"training for '{a.method}' is not built yet")
+    overrides = parse_overrides(a.set or [])
+    if a.seed is not None:
+        overrides["seed"] = a.seed
+    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed)
+    out = Path(a.out) if a.out else Path("checkpoints") / f"{a.method}-{a.config}-{a.suite}"
+    extra = {"stage1_from": a.stage1_from} if a.stage1_from else {}
+    report = fit_method(a.method, root, out, preset=a.config, overrides=overrides, suite=a.suite,
+                        resume=not a.no_resume, progress=not a.quiet, **extra)
+    print(json.dumps(report, indent=2))
+    return 0
 
 
 # ----------------------------------------------------------------------------- run / leaderboard
@@ -122,7 +133,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     from h2g_bench.data.io import Dataset
     from h2g_bench.data.suites import ensure_suite
     from h2g_bench.leaderboard import summary_table
-    from h2g_bench.registry import get_method_class
+    from h2g_bench.registry import get_method_class, make_method, stale_warning
     from h2g_bench.runner import RunExistsError, RunSpec, run
 
     get_method_class(a.method)  # fail fast on an unknown name, before generating data
@@ -130,17 +141,26 @@ def cmd_run(a: argparse.Namespace) -> int:
     ds = Dataset(root)
     if a.split not in ds.splits():
         raise CLIError(f"split '{a.split}' not in {root} (has: {', '.join(ds.splits())})")
+    from h2g_bench.learning.fit import parse_overrides
+
+    kwargs = parse_overrides(a.set or [])
+    if kwargs and not a.label:
+        raise CLIError("--set changes the method's results: give the run a --label (e.g. cosmoh2g-ddim50)")
+    method = make_method(a.method, a.checkpoint, **kwargs)  # fail fast on a missing or mismatched checkpoint
+    stale = stale_warning(method, ds.hash)
+    if stale:
+        print(f"h2g-bench: warning: {stale}", file=sys.stderr)
     episodes = ds.episode_ids(a.split, include_flagged=False)
     if a.limit:
         episodes = episodes[: a.limit]
     spec = RunSpec(method=a.method, suite=a.suite, split=a.split, seed=a.seed, checkpoint=a.checkpoint,
-                   dataset_root=str(root), timeout_s=a.timeout)
+                   dataset_root=str(root), timeout_s=a.timeout, method_kwargs=kwargs, label=a.label or "")
     try:
         path, rows = run(spec, episodes=episodes, out=Path(a.out), workers=a.workers, executor=a.executor,
                          resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
     except RunExistsError as e:
         raise CLIError(str(e)) from e
-    print(f"\n{a.method} on {a.suite}/{a.split} (seed {a.seed}) → {path}")
+    print(f"\n{spec.name} on {a.suite}/{a.split} (seed {a.seed}) → {path}")
     print(summary_table(rows))
     return 0
 
@@ -209,7 +229,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a learned method")
     t.add_argument("--method", required=True)
-    t.add_argument("--config", default="cpu")
+    t.add_argument("--config", default="cpu", help="preset: cpu (default, 2-core sized), paper (GPU) or tiny")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field (repeatable)")
+    t.add_argument("--seed", type=int, default=None, help="training seed (default: the config's, 0)")
+    t.add_argument("--out", help="checkpoint folder (default: checkpoints/<method>-<config>-<suite>)")
+    t.add_argument("--no-resume", action="store_true", help="start over instead of resuming from <out>/train_state")
+    t.add_argument("--stage1-from", help="CosmoH2G ablations that change Stage II only: reuse this checkpoint's Stage I")
+    t.add_argument("--quiet", action="store_true")
     suite_args(t)
     t.set_defaults(func=cmd_train)
 
@@ -218,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     suite_args(r)
     r.add_argument("--split", default="test", help="test (default), hand-scale, viewpoint, val, train")
     r.add_argument("--checkpoint", help="checkpoint folder of a learned method")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a method config field at inference, e.g. sampler=ddim (needs --label)")
+    r.add_argument("--label", help="name of this run's rows and file (default: the method name)")
     r.add_argument("--workers", type=int, default=_default_workers())
     r.add_argument("--executor", choices=("local", "ray"), default="local")
     r.add_argument("--seed", type=int, default=0, help="evaluation seed (recorded in every row)")

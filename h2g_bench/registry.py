@@ -27,7 +27,8 @@ from h2g_bench.plan import GripperPlan
 ENTRY_POINT_GROUP = "h2g_bench.methods"
 
 # Built-in methods, imported lazily so that `h2g-bench --help` stays fast.
-BUILTIN_MODULES = ("h2g_bench.methods.oracle", "h2g_bench.methods.retarget", "h2g_bench.methods.computed")
+BUILTIN_MODULES = ("h2g_bench.methods.oracle", "h2g_bench.methods.retarget", "h2g_bench.methods.computed",
+                   "h2g_bench.methods.cosmoh2g", "h2g_bench.methods.dit")
 
 
 @runtime_checkable
@@ -87,6 +88,19 @@ class BaseMethod:
 
 _REGISTRY: dict[str, type] = {}
 _DISCOVERED = False
+
+
+class CheckpointError(ValueError):
+    """A checkpoint folder is missing, incomplete or does not match the current model code."""
+
+
+def stale_warning(method: Any, dataset_hash: str) -> str | None:
+    """A message when a learned method's checkpoint was trained on another version of the dataset."""
+    trained_on = (getattr(method, "provenance", None) or {}).get("dataset_hash")
+    if trained_on and dataset_hash and trained_on != dataset_hash:
+        return (f"the '{method.name}' checkpoint was trained on dataset {trained_on[:12]}…, this dataset is "
+                f"{dataset_hash[:12]}…: the checkpoint is stale; retrain with `h2g-bench train --method {method.name}`")
+    return None
 
 
 class UnknownMethodError(KeyError):
@@ -152,7 +166,10 @@ def get_method_class(name: str) -> type:
 def make_method(name: str, checkpoint: str | Path | None = None, **overrides: Any):
     cls = get_method_class(name)
     if checkpoint is not None:
-        return cls.load(checkpoint)
+        m = cls.load(checkpoint)
+        if overrides:  # inference-time settings (sampler, steps) on top of the stored config
+            m.config = type(m.config).from_json({**m.config.to_json(), **overrides})
+        return m
     if hasattr(cls, "from_defaults"):
         return cls.from_defaults(**overrides)
     cfg_cls = getattr(cls, "config_class", None)

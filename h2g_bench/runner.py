@@ -52,10 +52,15 @@ class RunSpec:
     checkpoint: str | None = None
     dataset_root: str = ""
     timeout_s: float = 300.0
-    method_kwargs: dict[str, Any] = field(default_factory=dict)
+    method_kwargs: dict[str, Any] = field(default_factory=dict)  # config overrides, e.g. {"sampler": "ddim"}
+    label: str = ""  # the name rows and files carry (default: the method); needed when method_kwargs are set
+
+    @property
+    def name(self) -> str:
+        return self.label or self.method
 
     def key(self, episode_id: str, checkpoint_hash: str) -> str:
-        return "|".join([self.method, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)])
+        return "|".join([self.name, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)])
 
 
 @functools.lru_cache(maxsize=1)
@@ -132,7 +137,7 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
     ep_seed = derive_seed(spec.seed, episode_id)
     ck = checkpoint_hash_of(method)
     row: dict[str, Any] = {
-        "key": spec.key(episode_id, ck), "method": spec.method, "checkpoint_hash": ck, "suite": spec.suite,
+        "key": spec.key(episode_id, ck), "method": spec.name, "checkpoint_hash": ck, "suite": spec.suite,
         "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
         "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
         "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
@@ -239,7 +244,7 @@ def _repair(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def run_file(out: Path, spec: RunSpec) -> Path:
-    name = f"{spec.method}__{spec.split}__seed{spec.seed}.jsonl"
+    name = f"{spec.name}__{spec.split}__seed{spec.seed}.jsonl"
     return out / spec.suite / name
 
 
@@ -268,7 +273,7 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
     done = {(r["episode_id"]) for r in existing}
     todo = [e for e in episodes if e not in done]
     rows = list(existing)
-    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc=f"{spec.method} on {spec.suite}/{spec.split}",
+    bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc=f"{spec.name} on {spec.suite}/{spec.split}",
                unit="ep", disable=not progress)
 
     def take(row: dict[str, Any]) -> None:

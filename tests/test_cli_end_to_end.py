@@ -52,3 +52,22 @@ def test_render_writes_a_video(smoke, tmp_path):
     eid = smoke.episode_ids("test")[0]
     assert main(["render", "--episode", eid, "--dataset", str(smoke.root), "-o", str(tmp_path / "v.gif")]) == 0
     assert (tmp_path / "v.gif").stat().st_size > 10_000
+
+
+def test_train_then_run_a_learned_method(smoke, tmp_path, capsys):
+    ck = tmp_path / "ck"
+    train = ["train", "--method", "cosmoh2g", "--config", "tiny", "--dataset", str(smoke.root), "--suite", "smoke",
+             "--out", str(ck), "--set", "steps_stage1=6", "--set", "steps_stage2=6", "--quiet"]
+    assert main(train) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["stages"]["stage1"]["steps"] == 6 and (ck / "model.pt").exists()
+    assert main([*train[:-1], "--set", "no_such_field=1"]) == 2
+    assert "no_such_field" in capsys.readouterr().err
+    assert main(["train", "--method", "oracle", "--dataset", str(smoke.root)]) == 2
+    assert main(["run", "--method", "cosmoh2g", "--checkpoint", str(ck), "--dataset", str(smoke.root), "--suite", "smoke",
+                 "--out", str(tmp_path / "runs"), "--workers", "1", "--quiet", "--limit", "1"]) == 0
+    row = json.loads((tmp_path / "runs" / "smoke" / "cosmoh2g__test__seed0.jsonl").read_text().splitlines()[0])
+    assert row["status"] in ("ok", "ik_failure") and row["checkpoint_hash"] == report["checkpoint_hash"]
+    assert main(["run", "--method", "cosmoh2g", "--checkpoint", str(tmp_path / "nothing"), "--dataset",
+                 str(smoke.root), "--quiet"]) == 2
+    assert "config.json" in capsys.readouterr().err

@@ -52,3 +52,17 @@ def test_mini_splits_are_by_object_and_categories_match(mini):
     assert len(objs["test"]) == 40
     sims = np.array([float(r["pair_similarity"]) for r in rows])
     assert sims.min() >= 0.9
+
+
+@pytest.mark.slow
+def test_shipped_cosmoh2g_plans_every_test_episode_of_mini(mini):
+    """Inference (fast sampler, to keep this under a few minutes) yields a valid plan everywhere."""
+    from h2g_bench.methods.cosmoh2g import CosmoH2G
+
+    m = CosmoH2G.from_defaults()
+    bad = []
+    for eid in mini.episode_ids("test", include_flagged=False):
+        p = m.plan(mini.demo(eid), rng=np.random.default_rng(0), sampler="ddim", steps=20).validate()
+        if not (np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(p.poses[:, :3, :3]), 1.0, atol=1e-9)):
+            bad.append(eid)
+    assert not bad, bad

@@ -13,6 +13,10 @@ implementation each:
   λ_ref·Σ min_s ‖x_i − C_ref(s)‖², by alternating closest-point and banded least-squares steps.
 - :func:`optimize_ik_feasibility` — Eq. 5 per frame: a* = argmin L_ik(a) + λ_reg‖a − â‖², searched
   along the geodesic from â toward the nearest reachable pose FK(IK(â)).
+- :func:`keyframe_positions` — the contact-centre initialisation, Eq. 3 at both keyframes and Eq. 4
+  in between, given the orientations at the two keyframes.
+- :func:`finalize_plan` — the arm the executor would use, the 180°-symmetric grasp when it avoids IK
+  failures, then Eq. 5: the last step of every optimisation-based plan.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from h2g_bench.geometry import (
 )
 from h2g_bench.grasping import gripper_points
 from h2g_bench.grippers import G1, ParallelGripper
+from h2g_bench.plan import GripperPlan
 from h2g_bench.sdf import GridSDF
 from h2g_bench.sim.kinematics import POS_TOL, ROT_TOL, arm_kinematics
 
@@ -215,3 +220,44 @@ def optimize_ik_feasibility(poses: np.ndarray, arm: str, lam_reg: float = 0.01, 
                     and np.linalg.norm(matrix_to_axis_angle(out[i][:3, :3].T @ F[:3, :3])) < ROT_TOL)
         q = r.q
     return IKOptResult(out, qs, reach, moved)
+
+
+# ----------------------------------------------------------------------------- the whole position step
+def grasp_width(T: np.ndarray, object_points_world: np.ndarray, slab: float = 0.02, margin: float = 0.01,
+                gripper: ParallelGripper = G1) -> float:
+    """Opening that spans the object between the fingers of TCP pose ``T`` (for the Eq. 3 gripper body)."""
+    local = transform_points(np.linalg.inv(T), object_points_world)
+    sel = (np.abs(local[:, 1]) < slab) & (np.abs(local[:, 2]) < slab)
+    if sel.sum() < 2:
+        return gripper.max_width
+    return float(np.clip(np.ptp(local[sel, 0]) + margin, 0.01, gripper.max_width))
+
+
+def keyframe_positions(centres: np.ndarray, R_start: np.ndarray, R_end: np.ndarray, sdf: GridSDF,
+                       pose_start: np.ndarray, pose_end: np.ndarray, object_points: np.ndarray,
+                       contacts_start: np.ndarray, contacts_end: np.ndarray) -> np.ndarray:
+    """Gripper positions (N, 3) over the manipulation from the hand contact centres ``centres`` (N, 3):
+    the grasp-region alignment prior, Eq. 3 at the two keyframes (with their orientations), and
+    Eq. 4 smoothing of the shifted sequence between the fixed, optimised endpoints."""
+    ends = []
+    for c, R, T_obj, V in ((centres[0], R_start, pose_start, contacts_start), (centres[-1], R_end, pose_end, contacts_end)):
+        W = make_pose(R, c)
+        width = grasp_width(W, transform_points(T_obj, object_points))
+        ends.append(optimize_grasp_position(W, V, sdf, T_obj, width=width).pose[:3, 3])
+    n = len(centres)
+    x0 = centres + np.linspace(1, 0, n)[:, None] * (ends[0] - centres[0]) + \
+        np.linspace(0, 1, n)[:, None] * (ends[1] - centres[-1])
+    return smooth_trajectory(x0, ends[0], ends[1])
+
+
+def finalize_plan(poses: np.ndarray, timestamps: np.ndarray, rng: np.random.Generator,
+                  info: dict | None = None) -> GripperPlan:
+    from h2g_bench.sim.executor import choose_arm, flipped
+
+    plan = GripperPlan(poses=poses, timestamps=timestamps, arm="auto", grasp_pose=poses[0])
+    arm, flip, _ = choose_arm(plan, rng=rng)
+    if flip:
+        plan = flipped(plan)
+    ik = optimize_ik_feasibility(plan.poses, arm, rng=rng)
+    return GripperPlan(poses=ik.poses, timestamps=timestamps, arm=arm, grasp_pose=ik.poses[0],
+                       info={**(info or {}), "ik_reachable_share": float(ik.reachable.mean()), "flipped": bool(flip)})

@@ -45,8 +45,8 @@ from h2g_bench.methods.common.position import (
     contact_centres,
     contact_vertices,
     detect_grasp_window,
+    finalize_plan,
     optimize_grasp_position,
-    optimize_ik_feasibility,
     smooth_trajectory,
 )
 from h2g_bench.plan import GripperPlan, PlanError
@@ -171,18 +171,8 @@ class ComputedMethod(BaseMethod):
         P = make_pose(R, pos)
 
         # -- IK feasibility (Eq. 5) on the arm the executor would pick --------------------------
-        from h2g_bench.sim.executor import choose_arm
-
         t = np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1]
-        plan = GripperPlan(poses=P, timestamps=t, arm="auto", grasp_pose=P[0])
-        arm, flip, _ = choose_arm(plan, rng=rng)
-        if flip:
-            from h2g_bench.sim.executor import flipped
-
-            plan = flipped(plan)
-        ik = optimize_ik_feasibility(plan.poses, arm, rng=rng)
-        return GripperPlan(poses=ik.poses, timestamps=t, arm=arm, grasp_pose=ik.poses[0],
-                           info={"ik_reachable_share": float(ik.reachable.mean())})
+        return finalize_plan(P, t, rng)
 
     @staticmethod
     def _refine(R0: np.ndarray, pos: np.ndarray, O_t: np.ndarray, R_rel: np.ndarray, d_rel: np.ndarray,

@@ -1,0 +1,90 @@
+"""Gaussian diffusion for small action vectors: noise schedules, the training corruption and two samplers.
+
+The model is trained to predict the clean sample x₀ (the paper's Eqs. 1–2 are MSE on x₀, not on
+the noise). Sampling is either ancestral DDPM on a respaced subset of the training steps (the
+paper's "DDPM with 500 steps" of a 1000-step model, as improved-DDPM respacing does) or
+deterministic DDIM (η = 0) on far fewer steps: the fast option. Both draw every random number
+from a ``torch.Generator`` the caller seeds, so a plan is reproducible from the runner's seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+SCHEDULES = ("cosine", "linear")
+SAMPLERS = ("ddpm", "ddim")
+
+
+def alphas_cumprod(num_steps: int, schedule: str = "cosine") -> np.ndarray:
+    """ᾱ_t for t = 0…T−1. Cosine: Nichol & Dhariwal (2021), s = 0.008, β clipped at 0.999."""
+    if schedule == "cosine":
+        s = 0.008
+        x = np.linspace(0, num_steps, num_steps + 1, dtype=np.float64)
+        f = np.cos(((x / num_steps) + s) / (1 + s) * math.pi / 2) ** 2
+        betas = np.clip(1 - f[1:] / f[:-1], 0.0, 0.999)
+    elif schedule == "linear":
+        scale = 1000 / num_steps
+        betas = np.linspace(scale * 1e-4, scale * 0.02, num_steps, dtype=np.float64)
+    else:
+        raise ValueError(f"unknown noise schedule '{schedule}' (choose from {SCHEDULES})")
+    return np.cumprod(1.0 - betas)
+
+
+class Diffusion:
+    """x₀-prediction diffusion with ``num_steps`` training steps."""
+
+    def __init__(self, num_steps: int = 1000, schedule: str = "cosine"):
+        self.num_steps = int(num_steps)
+        self.schedule = schedule
+        self.abar = alphas_cumprod(self.num_steps, schedule)
+        self._abar_t = torch.tensor(self.abar, dtype=torch.float32)
+
+    # -- training -----------------------------------------------------------------------
+    def sample_timesteps(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        return torch.randint(0, self.num_steps, (batch,), generator=generator)
+
+    def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        a = self._abar_t[t].view(-1, *([1] * (x0.dim() - 1)))
+        return a.sqrt() * x0 + (1 - a).sqrt() * noise
+
+    # -- sampling -----------------------------------------------------------------------
+    def timesteps(self, steps: int) -> np.ndarray:
+        """The respaced, decreasing subset of training steps a sampler visits."""
+        steps = int(min(max(steps, 1), self.num_steps))
+        return np.unique(np.round(np.linspace(0, self.num_steps - 1, steps)).astype(int))[::-1]
+
+    @torch.no_grad()
+    def sample(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...], *,
+               sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
+               clip: float | None = None) -> torch.Tensor:
+        """Run the reverse process; ``model(x_t, t) → x̂₀``. ``clip`` bounds x̂₀ (data units)."""
+        if sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler '{sampler}' (choose from {SAMPLERS})")
+        ts = self.timesteps(steps)
+        x = torch.randn(shape, generator=generator)
+        for i, t in enumerate(ts):
+            a_t = float(self.abar[t])
+            a_prev = float(self.abar[ts[i + 1]]) if i + 1 < len(ts) else 1.0
+            tt = torch.full((shape[0],), int(t), dtype=torch.long)
+            x0 = model(x, tt)
+            if clip is not None:
+                x0 = x0.clamp(-clip, clip)
+            if sampler == "ddim":
+                eps = (x - math.sqrt(a_t) * x0) / math.sqrt(max(1 - a_t, 1e-12))
+                x = math.sqrt(a_prev) * x0 + math.sqrt(1 - a_prev) * eps
+                continue
+            # ancestral DDPM step on the respaced chain: β_t' = 1 − ᾱ_t / ᾱ_prev
+            beta = 1 - a_t / a_prev
+            c0 = math.sqrt(a_prev) * beta / (1 - a_t)
+            ct = math.sqrt(1 - beta) * (1 - a_prev) / (1 - a_t)
+            mean = c0 * x0 + ct * x
+            if i + 1 < len(ts):
+                var = beta * (1 - a_prev) / (1 - a_t)
+                x = mean + math.sqrt(max(var, 0.0)) * torch.randn(shape, generator=generator)
+            else:
+                x = mean
+        return x

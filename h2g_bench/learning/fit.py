@@ -1,0 +1,84 @@
+"""``h2g-bench train``: one learned method, one preset, one dataset → a checkpoint folder with provenance.
+
+A learned method class provides ``make_config(preset, **overrides)``, ``fit(episodes, workdir=…,
+resume=…, progress=…, provenance=…)`` and ``save(path)``. The checkpoint folder gets the weights,
+``config.json``, ``provenance.json`` (command, seed, suite, dataset hash, episode count, training
+time, git commit), the training log CSV and the loss curve; the resumable optimiser state stays in
+``<out>/train_state/`` (ignored by git; delete it once training is done).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from h2g_bench import __version__
+from h2g_bench.data.io import Dataset
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``key=value`` pairs; values parsed as JSON when they can be (numbers, booleans, lists)."""
+    out: dict[str, Any] = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"--set expects key=value, got '{it}'")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def git_commit() -> str:
+    """Short commit of the code that trained, ``+dirty`` when the working tree had changes."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
+                                cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=here).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{commit}+dirty" if commit and dirty else commit
+
+
+def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset: str = "cpu",
+               overrides: dict[str, Any] | None = None, suite: str = "", split: str = "train", resume: bool = True,
+               progress: bool = True, **fit_kwargs: Any) -> dict[str, Any]:
+    """``fit_kwargs`` go to the method's ``fit`` (e.g. CosmoH2G's ``stage1_from``)."""
+    from h2g_bench.registry import get_method_class
+
+    cls = get_method_class(method)
+    if not getattr(cls, "learned", False):
+        raise ValueError(f"method '{method}' has nothing to train (it is not a learned method)")
+    cfg = cls.make_config(preset, **(overrides or {}))
+    ds = Dataset(dataset_root)
+    if split not in ds.splits():
+        raise ValueError(f"split '{split}' not in {ds.root} (has: {', '.join(ds.splits())})")
+    ids = ds.episode_ids(split)  # flagged episodes are valid paired demonstrations: train on them too
+    episodes = [ds.load(i) for i in ids]
+    out = Path(out)
+    work = out / "train_state"
+    prov = {
+        "method": method, "preset": preset, "overrides": overrides or {},
+        "command": "h2g-bench " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "h2g-bench"
+        else " ".join(shlex.quote(a) for a in sys.argv),
+        "seed": cfg.seed, "suite": suite, "dataset": ds.name, "dataset_hash": ds.hash, "split": split,
+        "episodes": len(episodes), "h2g_bench": __version__, "git_commit": git_commit(),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    m = cls(cfg)
+    report = m.fit(episodes, workdir=work, resume=resume, progress=progress, provenance=prov, **fit_kwargs)
+    m.save(out)
+    for f in work.glob("*.log.csv"):
+        shutil.copyfile(f, out / f.name)
+    if (work / "loss.png").exists():
+        shutil.copyfile(work / "loss.png", out / "loss.png")
+    return {"out": str(out), "checkpoint_hash": m.checkpoint_hash(), **report}

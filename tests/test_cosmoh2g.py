@@ -1,0 +1,176 @@
+"""CosmoH2G: network shapes, the training path (overfitting a handful of episodes), plans, checkpoints."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from h2g_bench.geometry import tcp_to_keypoints
+from h2g_bench.learning.samples import demo_inputs, gripper_targets
+from h2g_bench.methods.cosmoh2g import VARIANTS, CosmoH2G, make_config
+from h2g_bench.methods.cosmoh2g.model import KeyframeDenoiser, SequenceDenoiser
+from h2g_bench.registry import CheckpointError, make_method, stale_warning
+
+TINY = dict(yaw_augment=False, keyframe_noise=0.0)
+
+
+@pytest.mark.parametrize("rep,dim", [("keypoints", 9), ("matrix", 12), ("quat", 7)])
+def test_stage1_shapes_per_representation(rep, dim):
+    cfg = make_config("tiny", representation=rep)
+    net = KeyframeDenoiser(cfg)
+    cond = net.encode(torch.randn(2, 64, 3), torch.rand(2, 64), torch.randn(2, 32, 3))
+    assert cond.shape == (2, 2, cfg.dim)
+    assert net(torch.randn(2, dim), torch.tensor([1, 500]), cond).shape == (2, dim)
+
+
+@pytest.mark.parametrize("overrides,out_dim,n_cond", [
+    ({}, 6, 6 + 3),  # object, T hand frames, start, end
+    ({"use_end_action": False}, 6, 6 + 2),
+    ({"stage2": "direct"}, 9, 6 + 3),
+    ({"representation": "quat"}, 4, 6 + 3),
+    ({"representation": "matrix", "stage2": "direct"}, 12, 6 + 3),
+])
+def test_stage2_tokens_and_outputs(overrides, out_dim, n_cond):
+    cfg = make_config("tiny", **overrides)
+    net = SequenceDenoiser(cfg)
+    key = 9 if cfg.representation == "keypoints" else (12 if cfg.representation == "matrix" else 7)
+    T = cfg.n_frames
+    cond = net.encode(torch.randn(2, 64, 3), torch.rand(2, 64), torch.randn(2, T, 16, 3), torch.randn(2, key),
+                      torch.randn(2, key))
+    assert cond.shape == (2, n_cond, cfg.dim)
+    assert net(torch.randn(2, T, out_dim), torch.tensor([0, 999]), cond).shape == (2, T, out_dim)
+
+
+def test_no_contact_map_variant_ignores_the_contact_channel():
+    torch.manual_seed(0)
+    net = KeyframeDenoiser(make_config("tiny", use_contact_map=False)).eval()
+    obj, hand = torch.randn(1, 64, 3), torch.randn(1, 32, 3)
+    a = net.encode(obj, torch.zeros(1, 64), hand)
+    b = net.encode(obj, torch.ones(1, 64), hand)
+    assert torch.equal(a, b)
+    full = KeyframeDenoiser(make_config("tiny")).eval()
+    assert not torch.equal(full.encode(obj, torch.zeros(1, 64), hand), full.encode(obj, torch.ones(1, 64), hand))
+
+
+def test_registered_variants_carry_their_ablation_switches():
+    assert set(VARIANTS) == {"cosmoh2g", "cosmoh2g-no-contact-map", "cosmoh2g-no-end-action", "cosmoh2g-matrix",
+                             "cosmoh2g-quat", "direct"}
+    assert VARIANTS["direct"].make_config("tiny").stage2 == "direct"
+    assert VARIANTS["cosmoh2g-quat"].make_config("cpu").representation == "quat"
+    assert VARIANTS["cosmoh2g-no-end-action"].make_config("paper").use_end_action is False
+    assert make_config("paper").dim == 256 and make_config("paper").steps_stage1 == 20000
+    with pytest.raises(ValueError, match="representation"):
+        make_config("tiny", representation="euler")
+
+
+def _keyframe_error(m, episodes):
+    errs = []
+    for ep in episodes:
+        inp, tg = demo_inputs(ep, m.config.n_frames), gripper_targets(ep, m.config.n_frames)
+        Ws, We = m.keyframes(inp, np.random.default_rng(0), torch.Generator().manual_seed(0), "ddim", 20)
+        for W, G in ((Ws, tg.start), (We, tg.end)):
+            errs.append(np.linalg.norm(tcp_to_keypoints(W) - tcp_to_keypoints(G), axis=1).mean())
+    return float(np.mean(errs))
+
+
+@pytest.mark.slow
+def test_tiny_model_overfits_a_handful_of_episodes(smoke, tmp_path):
+    episodes = [smoke.load(i) for i in smoke.episode_ids("train")[:4]]
+    m = CosmoH2G(CosmoH2G.make_config("tiny", steps_stage1=300, steps_stage2=150, lr=2e-3, **TINY))
+    before = _keyframe_error(m, episodes)
+    m.fit(episodes, workdir=tmp_path, resume=False, progress=False)
+    for stage, log in (("stage1", tmp_path / "stage1.log.csv"), ("stage2", tmp_path / "stage2.log.csv")):
+        losses = [float(r.split(",")[1]) for r in log.read_text().splitlines()[1:]]
+        assert losses[-1] < losses[0] / 3, (stage, losses[0], losses[-1])
+    after = _keyframe_error(m, episodes)
+    assert after < 0.04 and after < before / 3, (before, after)  # keypoints within a few cm of the targets
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(smoke, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ck") / "cosmoh2g-tiny"
+    from h2g_bench.learning.fit import fit_method
+
+    fit_method("cosmoh2g", smoke.root, out, preset="tiny", overrides={"steps_stage1": 20, "steps_stage2": 20},
+               suite="smoke", progress=False)
+    return out
+
+
+def test_train_writes_a_checkpoint_with_provenance_and_loads_strictly(tiny_checkpoint, smoke):
+    prov = json.loads((tiny_checkpoint / "provenance.json").read_text())
+    assert prov["dataset_hash"] == smoke.hash and prov["seed"] == 0 and prov["episodes"] == len(smoke.episode_ids("train"))
+    for f in ("model.pt", "config.json", "loss.png", "stage1.log.csv", "stage2.log.csv"):
+        assert (tiny_checkpoint / f).exists(), f
+    m = make_method("cosmoh2g", tiny_checkpoint)
+    assert m.checkpoint_hash() == prov["checkpoint_hash"]
+    assert stale_warning(m, smoke.hash) is None and "stale" in stale_warning(m, "0" * 64)
+
+
+def test_checkpoint_that_does_not_match_the_code_is_an_error(tiny_checkpoint, tmp_path):
+    bad = tmp_path / "bad"
+    shutil.copytree(tiny_checkpoint, bad)
+    cfg = json.loads((bad / "config.json").read_text())
+    cfg["config"]["dim"] = 48  # the weights are for dim 32
+    (bad / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="does not match the current model code"):
+        CosmoH2G.load(bad)
+    (bad / "model.pt").unlink()
+    with pytest.raises(CheckpointError, match="model.pt"):
+        CosmoH2G.load(bad)
+
+
+@pytest.mark.parametrize("sampler", ["ddpm", "ddim"])
+def test_plans_are_finite_proper_and_reproducible(tiny_checkpoint, smoke, sampler):
+    m = CosmoH2G.load(tiny_checkpoint)
+    demo = smoke.demo(smoke.episode_ids("test")[0])
+    p = m.plan(demo, rng=np.random.default_rng(1), sampler=sampler, steps=20).validate()
+    q = m.plan(demo, rng=np.random.default_rng(1), sampler=sampler, steps=20).validate()
+    R = p.poses[:, :3, :3]
+    assert np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-9)
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-9)
+    assert p.arm in ("left", "right") and len(p.poses) == len(p.timestamps)
+    assert np.array_equal(p.poses, q.poses)
+
+
+def test_shipped_checkpoint_loads_strictly_against_the_current_code():
+    path = CosmoH2G.shipped_checkpoint()
+    assert (path / "model.pt").exists(), f"the repository must ship {path}"
+    m = CosmoH2G.from_defaults()
+    prov = json.loads((path / "provenance.json").read_text())
+    assert m.checkpoint_hash() == prov["checkpoint_hash"]
+    assert prov["suite"] == "mini" and prov["command"].startswith("h2g-bench train --method cosmoh2g")
+    assert (path / "model.pt").stat().st_size < 20e6
+
+
+def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypatch, tmp_path):
+    from h2g_bench.methods.cosmoh2g import method as mod
+
+    monkeypatch.setattr(mod, "CHECKPOINT_DIR", tmp_path)
+    with pytest.raises(CheckpointError, match="h2g-bench train --method cosmoh2g-quat"):
+        make_method("cosmoh2g-quat")
+
+
+def test_single_stage_dit_has_no_keyframe_stage_and_round_trips(smoke, tmp_path):
+    from h2g_bench.methods.dit import DiT
+
+    cfg = DiT.make_config("tiny", steps_stage2=5)
+    assert cfg.single_stage and cfg.stage2 == "direct"
+    m = DiT(cfg)
+    assert m.stage1 is None and m.stage2.key_in is None
+    m.fit([smoke.load(i) for i in smoke.episode_ids("train")[:2]], workdir=tmp_path / "w", progress=False)
+    m.save(tmp_path / "ck")
+    m2 = DiT.load(tmp_path / "ck")
+    assert m2.checkpoint_hash() == m.checkpoint_hash()
+    p = m2.plan(smoke.demo(smoke.episode_ids("test")[0]), rng=np.random.default_rng(0), steps=10).validate()
+    assert np.allclose(np.linalg.det(p.poses[:, :3, :3]), 1.0)
+    with pytest.raises(CheckpointError, match="stage1"):  # a two-stage checkpoint is not a DiT checkpoint
+        cfgj = json.loads((tmp_path / "ck" / "config.json").read_text())
+        cfgj["config"].update(single_stage=False, stage2="ours")
+        (tmp_path / "ck" / "config.json").write_text(json.dumps(cfgj))
+        DiT.load(tmp_path / "ck")
+    with pytest.raises(ValueError, match="stage2='direct'"):
+        make_config("tiny", single_stage=True)

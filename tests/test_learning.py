@@ -1,0 +1,123 @@
+"""The shared learning pieces: diffusion samplers, encoder, denoiser, action codes, trainer resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from h2g_bench.geometry import make_pose, random_rotation
+from h2g_bench.learning.diffusion import Diffusion, alphas_cumprod
+from h2g_bench.learning.dit import FinalLayer, TokenDenoiser, zero_final
+from h2g_bench.learning.point_transformer import PointTransformerEncoder, farthest_point_sample
+from h2g_bench.learning.representations import (
+    REPRESENTATIONS,
+    decode_orientation,
+    decode_pose,
+    encode_orientation,
+    encode_pose,
+)
+from h2g_bench.learning.trainer import train
+
+
+def test_cosine_schedule_is_a_valid_noise_schedule():
+    a = alphas_cumprod(1000, "cosine")
+    assert a.shape == (1000,) and np.all(np.diff(a) < 0) and 0.99 < a[0] < 1 and a[-1] < 1e-4
+    with pytest.raises(ValueError, match="unknown noise schedule"):
+        alphas_cumprod(10, "bogus")
+
+
+@pytest.mark.parametrize("sampler,steps", [("ddpm", 500), ("ddpm", 50), ("ddim", 20)])
+def test_samplers_recover_the_clean_sample_from_a_perfect_denoiser(sampler, steps):
+    d = Diffusion(1000, "cosine")
+    x0 = torch.tensor([[0.3, -1.2, 2.0]])
+    g = torch.Generator().manual_seed(0)
+    out = d.sample(lambda x, t: x0.expand_as(x), (1, 3), sampler=sampler, steps=steps, generator=g)
+    assert torch.allclose(out, x0, atol=1e-4)
+    assert len(d.timesteps(steps)) == steps and d.timesteps(steps)[0] == 999 and d.timesteps(steps)[-1] == 0
+
+
+def test_sampling_is_reproducible_from_the_generator():
+    d = Diffusion(100)
+
+    def model(x, t):
+        return 0.5 * x
+
+    a = d.sample(model, (2, 3), steps=30, generator=torch.Generator().manual_seed(3))
+    b = d.sample(model, (2, 3), steps=30, generator=torch.Generator().manual_seed(3))
+    c = d.sample(model, (2, 3), steps=30, generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_point_transformer_shapes_and_permutation_invariance():
+    torch.manual_seed(0)
+    enc = PointTransformerEncoder(in_features=1, planes=(16, 32), blocks=(1, 1), out_dim=24, k=8).eval()
+    xyz, f = torch.randn(3, 64, 3), torch.rand(3, 64, 1)
+    out = enc(xyz, f)
+    assert out.shape == (3, 24)
+    perm = torch.randperm(64)
+    # FPS starts from the farthest point from the centroid, so the result does not depend on order
+    assert torch.allclose(enc(xyz[:, perm], f[:, perm]), out, atol=1e-5)
+    with pytest.raises(ValueError, match="feature channel"):
+        enc(xyz)
+
+
+def test_farthest_point_sampling_spreads_points():
+    xyz = torch.cat([torch.zeros(1, 50, 3), torch.eye(3)[None]], dim=1)  # a cluster and three far points
+    idx = farthest_point_sample(xyz, 4)
+    assert set(idx[0].tolist()) >= {50, 51, 52}
+
+
+def test_adaln_zero_blocks_start_as_identity_and_output_zero():
+    torch.manual_seed(0)
+    den = TokenDenoiser(32, depth=2, heads=4)
+    x, t = torch.randn(2, 5, 32), torch.tensor([3, 900])
+    h, c = den(x, t)
+    assert torch.allclose(h, x)
+    fin = zero_final(FinalLayer(32, 9))
+    assert torch.equal(fin(h, c), torch.zeros(2, 5, 9)) and fin(h[:, 0], c).shape == (2, 9)
+
+
+@pytest.mark.parametrize("rep", REPRESENTATIONS)
+def test_action_codes_round_trip_and_noisy_codes_decode_to_proper_rotations(rep):
+    rng = np.random.default_rng(1)
+    T = np.stack([make_pose(R, rng.normal(size=3)) for R in random_rotation(rng, 8)])
+    origin = np.array([0.4, 0.0, 0.75])
+    assert np.allclose(decode_pose(encode_pose(T, rep, origin, 10.0), rep, origin, 10.0), T, atol=1e-9)
+    R = T[:, :3, :3]
+    assert np.allclose(decode_orientation(encode_orientation(R, rep, 10.0), rep, 10.0), R, atol=1e-9)
+    noisy = encode_pose(T, rep, origin, 10.0) + rng.normal(scale=0.3, size=(8, encode_pose(T, rep, origin, 1).shape[-1]))
+    dets = np.linalg.det(decode_pose(noisy, rep, origin, 10.0)[:, :3, :3])
+    assert np.allclose(dets, 1.0)
+
+
+def _toy_problem():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(2, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
+
+    def loss(step, rng, gen):
+        x = torch.as_tensor(rng.normal(size=(32, 2)), dtype=torch.float32)
+        return torch.mean((net(x)[:, 0] - (x[:, 0] - 2 * x[:, 1])) ** 2)
+
+    return net, loss
+
+
+def test_training_loss_falls_and_resume_reproduces_an_uninterrupted_run(tmp_path):
+    net, loss = _toy_problem()
+    ema_full, res = train(net, loss, steps=40, lr=1e-2, seed=5, workdir=tmp_path / "a", name="toy",
+                          checkpoint_every=20, log_every=10, progress=False)
+    assert res.log[-1]["loss"] < 0.5 * res.log[0]["loss"]
+    full = [p.detach().clone() for p in net.parameters()]
+
+    net2, loss2 = _toy_problem()
+    train(net2, loss2, steps=20, lr=1e-2, seed=5, workdir=tmp_path / "b", name="toy", checkpoint_every=20,
+          log_every=10, progress=False)
+    net3, loss3 = _toy_problem()  # a fresh process would rebuild the module, then resume
+    ema3, res3 = train(net3, loss3, steps=40, lr=1e-2, seed=5, workdir=tmp_path / "b", name="toy",
+                       checkpoint_every=20, log_every=10, progress=False)
+    assert res3.steps == 40 and len(res3.log) == 4
+    for a, b in zip(full, net3.parameters()):
+        assert torch.allclose(a, b, atol=1e-6)
+    for a, b in zip(ema_full.parameters(), ema3.parameters()):
+        assert torch.allclose(a, b, atol=1e-6)
+    assert (tmp_path / "b" / "toy.log.csv").read_text().count("\n") == 5
