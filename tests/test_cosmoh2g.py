@@ -147,9 +147,7 @@ def test_shipped_checkpoint_loads_strictly_against_the_current_code():
 
 
 def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypatch, tmp_path):
-    from h2g_bench.methods.cosmoh2g import method as mod
-
-    monkeypatch.setattr(mod, "CHECKPOINT_DIR", tmp_path)
+    monkeypatch.setattr(VARIANTS["cosmoh2g-quat"], "checkpoint_dir", tmp_path)
     with pytest.raises(CheckpointError, match="h2g-bench train --method cosmoh2g-quat"):
         make_method("cosmoh2g-quat")
 

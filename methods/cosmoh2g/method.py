@@ -17,10 +17,6 @@ The ``direct`` Stage II strategy generates positions too and skips steps 3's Eqs
 
 from __future__ import annotations
 
-import hashlib
-import io
-import json
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -28,9 +24,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from h2g_bench.data.io import atomic_write_bytes, atomic_write_json
 from h2g_bench.data.schema import Demo, Episode
 from h2g_bench.geometry import axis_angle_to_matrix, canonical_grasp, make_pose, matrix_to_axis_angle
+from h2g_bench.learning.checkpoint import LearnedMethod
 from h2g_bench.learning.diffusion import Diffusion
 from h2g_bench.learning.representations import decode_orientation, decode_pose, encode_orientation, encode_pose
 from h2g_bench.learning.samples import DemoInputs, SampleBank, demo_inputs, resample_poses, subsample, yaw_pose
@@ -43,13 +39,12 @@ from h2g_bench.methods.common.position import (
     keyframe_positions,
 )
 from h2g_bench.plan import GripperPlan, PlanError
-from h2g_bench.registry import BaseMethod, CheckpointError
+from h2g_bench.registry import CheckpointError
 
 from .config import CosmoH2GConfig, make_config
 from .model import KeyframeDenoiser, SequenceDenoiser
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
-MODEL_FILE, CONFIG_FILE, PROVENANCE_FILE = "model.pt", "config.json", "provenance.json"
 # every config field the Stage I network or its training depends on
 STAGE1_FIELDS = ("representation", "use_contact_map", "n_object_points", "n_hand_points", "scale", "yaw_augment",
                  "dim", "heads", "depth_stage1", "planes", "blocks", "knn", "diffusion_steps", "schedule",
@@ -60,22 +55,22 @@ def _t(x: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(np.asarray(x), dtype=torch.float32)
 
 
-class CosmoH2GMethod(BaseMethod):
+class CosmoH2GMethod(LearnedMethod):
     """The implementation shared by ``cosmoh2g`` and its registered ablations (see the package doc)."""
 
     config_class = CosmoH2GConfig
-    learned = True
-    default_overrides: dict[str, Any] = {}  # what a registered variant changes (ablations)
+    checkpoint_dir = CHECKPOINT_DIR
 
     def __init__(self, config: CosmoH2GConfig | None = None):
-        super().__init__(config if config is not None else self.make_config("cpu"))
+        super().__init__(config)
         cfg: CosmoH2GConfig = self.config
         torch.manual_seed(cfg.seed)
         self.stage1 = None if cfg.single_stage else KeyframeDenoiser(cfg).eval()
         self.stage2 = SequenceDenoiser(cfg).eval()
         self.diffusion = Diffusion(cfg.diffusion_steps, cfg.schedule)
-        self.provenance: dict[str, Any] = {}
-        self._hash = ""
+
+    def nets(self) -> dict[str, torch.nn.Module]:
+        return {k: v for k, v in (("stage1", self.stage1), ("stage2", self.stage2)) if v is not None}
 
     @classmethod
     def make_config(cls, preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
@@ -174,7 +169,7 @@ class CosmoH2GMethod(BaseMethod):
         if reused:
             report["stages"]["stage1"] = reused
         self.provenance = {**(provenance or {}), "train": report}
-        self._hash = ""
+        self.trained()
         return report
 
     def adopt_stage1(self, path: str | Path) -> dict[str, Any]:
@@ -246,6 +241,7 @@ class CosmoH2GMethod(BaseMethod):
         else:
             Ws, We = self.keyframes(inp, rng, gen, sampler, steps)
         seq = self.sequence(inp, Ws, We, rng, gen, sampler, steps)
+        t_net = time.perf_counter() - t0
         s_T, s_N = np.linspace(0, 1, cfg.n_frames), np.linspace(0, 1, n)
         H = np.asarray(demo.hand_points, dtype=float)
         if cfg.stage2 == "direct":
@@ -267,99 +263,10 @@ class CosmoH2GMethod(BaseMethod):
             pos = keyframe_positions(
                 centres, R[0], R[-1], GridSDF(demo.mesh), demo.object_pose_start, demo.object_pose_end, obj,
                 inp.object_start[inp.contact_start > CONTACT_MAP_TAU], inp.object_end[inp.contact_end > CONTACT_MAP_TAU])
-            P = make_pose(R, pos) if R.ndim == 2 else np.stack([make_pose(r, p) for r, p in zip(R, pos)])
-        plan = finalize_plan(P, inp.timestamps, rng, info={"plan_seconds_networks": round(time.perf_counter() - t0, 3)})
+            P = np.stack([make_pose(r, p) for r, p in zip(R, pos)])
+        plan = finalize_plan(P, inp.timestamps, rng, info={"plan_seconds_networks": round(t_net, 3)})
         plan.info["plan_seconds"] = round(time.perf_counter() - t0, 3)
         return plan
-
-    # ================================================================== checkpoints
-    def _nets(self) -> dict[str, torch.nn.Module]:
-        return {k: v for k, v in (("stage1", self.stage1), ("stage2", self.stage2)) if v is not None}
-
-    def state_bytes(self) -> bytes:
-        """Weights stored in float16 (half the repository footprint of a shipped checkpoint; the
-        rounding, ~1e-3 relative, is applied to the live model too, so saved and loaded agree)."""
-        buf = io.BytesIO()
-        torch.save({k: {n: (t.half() if t.is_floating_point() else t) for n, t in v.state_dict().items()}
-                    for k, v in self._nets().items()}, buf)
-        return buf.getvalue()
-
-    def _round_to_storage(self) -> None:
-        with torch.no_grad():
-            for net in self._nets().values():
-                for t in net.state_dict().values():
-                    if t.is_floating_point():
-                        t.copy_(t.half().float())
-
-    def checkpoint_hash(self) -> str:
-        if not self._hash:
-            self._round_to_storage()
-            self._hash = hashlib.sha256(self.state_bytes()).hexdigest()[:16]
-        return self._hash
-
-    def save(self, path: str | Path) -> None:
-        path = Path(path)
-        path.mkdir(parents=True, exist_ok=True)
-        self._round_to_storage()
-        data = self.state_bytes()
-        atomic_write_bytes(path / MODEL_FILE, data)
-        atomic_write_json(path / CONFIG_FILE, {"method": self.name, "config": self.config.to_json()})
-        prov = {**self.provenance, "checkpoint_hash": hashlib.sha256(data).hexdigest()[:16],
-                "torch": torch.__version__, "python": platform.python_version(), "weights_dtype": "float16"}
-        atomic_write_json(path / PROVENANCE_FILE, prov)
-        self._hash = prov["checkpoint_hash"]
-
-    @classmethod
-    def load(cls, path: str | Path) -> CosmoH2GMethod:
-        """Strict load: a checkpoint whose tensors do not match the current model code is an error."""
-        path = Path(path)
-        for f in (CONFIG_FILE, MODEL_FILE):
-            if not (path / f).exists():
-                raise CheckpointError(f"{path / f}: missing (a checkpoint folder holds {CONFIG_FILE} and {MODEL_FILE})")
-        meta = json.loads((path / CONFIG_FILE).read_text())
-        try:
-            cfg = CosmoH2GConfig.from_json(meta.get("config", {}))
-        except (TypeError, ValueError) as e:
-            raise CheckpointError(f"{path / CONFIG_FILE} [field 'config']: {e}") from e
-        m = cls(cfg)
-        data = (path / MODEL_FILE).read_bytes()
-        state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-        try:
-            if set(state) != ({"stage2"} if m.stage1 is None else {"stage1", "stage2"}):
-                raise KeyError(f"networks {sorted(state)} stored, the config needs "
-                               f"{'stage2' if m.stage1 is None else 'stage1 and stage2'}")
-            for k, net in m._nets().items():
-                net.load_state_dict({n: t.float() if t.is_floating_point() else t for n, t in state[k].items()},
-                                    strict=True)
-        except (KeyError, RuntimeError) as e:
-            raise CheckpointError(f"{path / MODEL_FILE}: does not match the current model code: {e}") from e
-        m.stage2.eval()
-        if m.stage1 is not None:
-            m.stage1.eval()
-        if (path / PROVENANCE_FILE).exists():
-            m.provenance = json.loads((path / PROVENANCE_FILE).read_text())
-        m._hash = hashlib.sha256(data).hexdigest()[:16]
-        return m
-
-    checkpoint_dir: Path | None = None  # where the shipped checkpoints live (default: CHECKPOINT_DIR)
-
-    @classmethod
-    def shipped_checkpoint(cls) -> Path:
-        return (cls.checkpoint_dir or CHECKPOINT_DIR) / f"{cls.name}-cpu-mini"
-
-    @classmethod
-    def from_defaults(cls, **overrides: Any) -> CosmoH2GMethod:
-        """The checkpoint shipped in the repository (trained with the CPU config on ``mini``)."""
-        path = cls.shipped_checkpoint()
-        if not (path / MODEL_FILE).exists():
-            raise CheckpointError(
-                f"no checkpoint is shipped for '{cls.name}' (looked in {path}); train one with\n"
-                f"  h2g-bench train --method {cls.name} --out {path}\n"
-                f"or pass --checkpoint DIR")
-        m = cls.load(path)
-        if overrides:
-            m.config = type(m.config).from_json({**m.config.to_json(), **overrides})
-        return m
 
 
 def anchor(R: np.ndarray, R_start: np.ndarray, R_end: np.ndarray | None) -> np.ndarray:
