@@ -152,23 +152,28 @@ def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypat
         make_method("cosmoh2g-quat")
 
 
-def test_single_stage_dit_has_no_keyframe_stage_and_round_trips(smoke, tmp_path):
-    from h2g_bench.methods.dit import DiT
+@pytest.mark.parametrize("name", ["dit", "diffusion-policy"])
+def test_single_stage_baselines_have_no_keyframe_stage_and_round_trip(smoke, tmp_path, name):
+    from h2g_bench.registry import get_method_class
 
-    cfg = DiT.make_config("tiny", steps_stage2=5)
+    cls = get_method_class(name)
+    cfg = cls.make_config("tiny", steps_stage2=5)
     assert cfg.single_stage and cfg.stage2 == "direct"
-    m = DiT(cfg)
-    assert m.stage1 is None and m.stage2.key_in is None
+    m = cls(cfg)
+    assert m.stage1 is None and getattr(m.stage2, "key_in", None) is None
+    if name == "diffusion-policy":
+        assert cfg.denoiser == "unet1d" and cfg.prediction == "epsilon" and cfg.diffusion_steps == 100
+        assert cls.make_config("paper").unet_dims == [256, 512, 1024]
     m.fit([smoke.load(i) for i in smoke.episode_ids("train")[:2]], workdir=tmp_path / "w", progress=False)
     m.save(tmp_path / "ck")
-    m2 = DiT.load(tmp_path / "ck")
+    m2 = cls.load(tmp_path / "ck")
     assert m2.checkpoint_hash() == m.checkpoint_hash()
     p = m2.plan(smoke.demo(smoke.episode_ids("test")[0]), rng=np.random.default_rng(0), steps=10).validate()
     assert np.allclose(np.linalg.det(p.poses[:, :3, :3]), 1.0)
-    with pytest.raises(CheckpointError, match="stage1"):  # a two-stage checkpoint is not a DiT checkpoint
+    with pytest.raises(CheckpointError, match="stage1"):  # a two-stage checkpoint is not a single-stage one
         cfgj = json.loads((tmp_path / "ck" / "config.json").read_text())
-        cfgj["config"].update(single_stage=False, stage2="ours")
+        cfgj["config"].update(single_stage=False, stage2="ours", denoiser="transformer")
         (tmp_path / "ck" / "config.json").write_text(json.dumps(cfgj))
-        DiT.load(tmp_path / "ck")
+        cls.load(tmp_path / "ck")
     with pytest.raises(ValueError, match="stage2='direct'"):
         make_config("tiny", single_stage=True)

@@ -18,6 +18,7 @@ from h2g_bench.learning.representations import (
     encode_pose,
 )
 from h2g_bench.learning.trainer import train
+from h2g_bench.learning.unet1d import ConditionalUnet1D
 
 
 def test_cosine_schedule_is_a_valid_noise_schedule():
@@ -121,3 +122,27 @@ def test_training_loss_falls_and_resume_reproduces_an_uninterrupted_run(tmp_path
     for a, b in zip(ema_full.parameters(), ema3.parameters()):
         assert torch.allclose(a, b, atol=1e-6)
     assert (tmp_path / "b" / "toy.log.csv").read_text().count("\n") == 5
+
+
+def test_conditional_unet_shapes_film_and_horizon_check():
+    torch.manual_seed(0)
+    u = ConditionalUnet1D(9, global_cond_dim=8, step_embed_dim=16, down_dims=(16, 32, 64)).eval()
+    x, t = torch.randn(2, 12, 9), torch.tensor([3, 70])
+    c = torch.randn(2, 8)
+    y = u(x, t, c)
+    assert y.shape == (2, 12, 9)
+    assert not torch.allclose(u(x, t, c + 1.0), y)  # the global condition reaches the output (FiLM)
+    with pytest.raises(ValueError, match="divisible"):
+        u(torch.randn(2, 10, 9), t, c)
+
+
+def test_epsilon_prediction_sampler_recovers_the_sample_from_a_perfect_noise_predictor():
+    d = Diffusion(100, "cosine", prediction="epsilon")
+    x0 = torch.tensor([[0.5, -0.25]])
+
+    def eps(x, t):  # the exact ε given x_t and the known x₀
+        a = torch.as_tensor(d.abar[t.numpy()], dtype=torch.float32)[:, None]
+        return (x - a.sqrt() * x0) / (1 - a).sqrt()
+
+    out = d.sample(eps, (1, 2), steps=100, generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(out, x0, atol=1e-3)

@@ -1,9 +1,10 @@
 """Gaussian diffusion for small action vectors: noise schedules, the training corruption and two samplers.
 
-The model is trained to predict the clean sample x₀ (the paper's Eqs. 1–2 are MSE on x₀, not on
-the noise). Sampling is either ancestral DDPM on a respaced subset of the training steps (the
-paper's "DDPM with 500 steps" of a 1000-step model, as improved-DDPM respacing does) or
-deterministic DDIM (η = 0) on far fewer steps: the fast option. Both draw every random number
+CosmoH2G's model predicts the clean sample x₀ (the paper's Eqs. 1–2 are MSE on x₀, not on the
+noise); Diffusion Policy's predicts the noise ε (``prediction="epsilon"``). Sampling is either
+ancestral DDPM on a respaced subset of the training steps (the paper's "DDPM with 500 steps" of a
+1000-step model, as improved-DDPM respacing does) or deterministic DDIM (η = 0) on far fewer
+steps: the fast option. Both draw every random number
 from a ``torch.Generator`` the caller seeds, so a plan is reproducible from the runner's seed.
 """
 
@@ -17,6 +18,7 @@ import torch
 
 SCHEDULES = ("cosine", "linear")
 SAMPLERS = ("ddpm", "ddim")
+PREDICTIONS = ("sample", "epsilon")
 
 
 def alphas_cumprod(num_steps: int, schedule: str = "cosine") -> np.ndarray:
@@ -35,9 +37,12 @@ def alphas_cumprod(num_steps: int, schedule: str = "cosine") -> np.ndarray:
 
 
 class Diffusion:
-    """x₀-prediction diffusion with ``num_steps`` training steps."""
+    """Diffusion with ``num_steps`` training steps; the model predicts x₀ or ε."""
 
-    def __init__(self, num_steps: int = 1000, schedule: str = "cosine"):
+    def __init__(self, num_steps: int = 1000, schedule: str = "cosine", prediction: str = "sample"):
+        if prediction not in PREDICTIONS:
+            raise ValueError(f"unknown prediction type '{prediction}' (choose from {PREDICTIONS})")
+        self.prediction = prediction
         self.num_steps = int(num_steps)
         self.schedule = schedule
         self.abar = alphas_cumprod(self.num_steps, schedule)
@@ -51,6 +56,17 @@ class Diffusion:
         a = self._abar_t[t].view(-1, *([1] * (x0.dim() - 1)))
         return a.sqrt() * x0 + (1 - a).sqrt() * noise
 
+    def loss(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], x0: torch.Tensor,
+             generator: torch.Generator | None = None) -> torch.Tensor:
+        """MSE of the model's prediction (x₀ or ε) at a uniformly drawn step."""
+        t = self.sample_timesteps(len(x0), generator)
+        noise = torch.randn(x0.shape, generator=generator)
+        pred = model(self.q_sample(x0, t, noise), t)
+        target = x0 if self.prediction == "sample" else noise
+        if pred.shape != target.shape:  # a silent broadcast here would train on the wrong pairs
+            raise RuntimeError(f"denoiser output {tuple(pred.shape)} does not match the target {tuple(target.shape)}")
+        return torch.mean((pred - target) ** 2)
+
     # -- sampling -----------------------------------------------------------------------
     def timesteps(self, steps: int) -> np.ndarray:
         """The respaced, decreasing subset of training steps a sampler visits."""
@@ -61,7 +77,7 @@ class Diffusion:
     def sample(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...], *,
                sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
                clip: float | None = None) -> torch.Tensor:
-        """Run the reverse process; ``model(x_t, t) → x̂₀``. ``clip`` bounds x̂₀ (data units)."""
+        """Run the reverse process; ``model(x_t, t)`` → x̂₀ or ε̂. ``clip`` bounds x̂₀ (data units)."""
         if sampler not in SAMPLERS:
             raise ValueError(f"unknown sampler '{sampler}' (choose from {SAMPLERS})")
         ts = self.timesteps(steps)
@@ -70,7 +86,8 @@ class Diffusion:
             a_t = float(self.abar[t])
             a_prev = float(self.abar[ts[i + 1]]) if i + 1 < len(ts) else 1.0
             tt = torch.full((shape[0],), int(t), dtype=torch.long)
-            x0 = model(x, tt)
+            out = model(x, tt)
+            x0 = out if self.prediction == "sample" else (x - math.sqrt(1 - a_t) * out) / math.sqrt(a_t)
             if clip is not None:
                 x0 = x0.clamp(-clip, clip)
             if sampler == "ddim":

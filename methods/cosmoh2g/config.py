@@ -24,6 +24,7 @@ from h2g_bench.learning.samples import SCALE
 from h2g_bench.registry import MethodConfig
 
 STAGE2_STRATEGIES = ("ours", "direct")
+DENOISERS = ("transformer", "unet1d")
 
 
 @dataclass
@@ -35,6 +36,8 @@ class CosmoH2GConfig(MethodConfig):
     use_end_action: bool = True
     stage2: str = "ours"
     single_stage: bool = False  # no Stage I, no keyframe tokens: the paper's single-stage DiT (Table 3)
+    denoiser: str = "transformer"  # or "unet1d": Diffusion Policy's ConditionalUnet1D (single-stage only)
+    prediction: str = "sample"  # what the denoiser predicts: x₀ ("sample", the paper's Eqs. 1–2) or "epsilon"
     # -- inputs -------------------------------------------------------------------------
     n_object_points: int = 256
     n_hand_points: int = 128  # Stage I hand surface
@@ -51,6 +54,9 @@ class CosmoH2GConfig(MethodConfig):
     planes: list[int] = field(default_factory=lambda: [32, 64, 128])
     blocks: list[int] = field(default_factory=lambda: [0, 1, 1])  # no attention at full resolution on a CPU
     knn: int = 16
+    unet_dims: list[int] = field(default_factory=lambda: [64, 128, 256])  # denoiser="unet1d" only
+    unet_step_embed: int = 128
+    unet_hand_dim: int = 32  # per-frame hand feature width inside the U-Net's global condition
     # -- diffusion ----------------------------------------------------------------------
     diffusion_steps: int = 1000
     schedule: str = "cosine"
@@ -76,11 +82,18 @@ class CosmoH2GConfig(MethodConfig):
             raise ValueError(f"stage2 must be one of {STAGE2_STRATEGIES}, got {self.stage2!r}")
         if self.single_stage and self.stage2 != "direct":
             raise ValueError("single_stage generates the whole pose sequence: it needs stage2='direct'")
+        if self.denoiser not in DENOISERS:
+            raise ValueError(f"denoiser must be one of {DENOISERS}, got {self.denoiser!r}")
+        if self.denoiser == "unet1d":
+            if not self.single_stage:
+                raise ValueError("denoiser='unet1d' is the single-stage Diffusion Policy: it needs single_stage=True")
+            if self.n_frames % 2 ** (len(self.unet_dims) - 1):
+                raise ValueError(f"n_frames ({self.n_frames}) must be divisible by {2 ** (len(self.unet_dims) - 1)}")
         if self.dim % self.heads:
             raise ValueError(f"dim ({self.dim}) must be divisible by heads ({self.heads})")
         if len(self.planes) != len(self.blocks):
             raise ValueError("planes and blocks must have the same length")
-        self.planes, self.blocks = list(self.planes), list(self.blocks)
+        self.planes, self.blocks, self.unet_dims = list(self.planes), list(self.blocks), list(self.unet_dims)
 
 
 PRESETS: dict[str, dict[str, Any]] = {

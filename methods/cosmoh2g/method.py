@@ -42,7 +42,7 @@ from h2g_bench.plan import GripperPlan, PlanError
 from h2g_bench.registry import CheckpointError
 
 from .config import CosmoH2GConfig, make_config
-from .model import KeyframeDenoiser, SequenceDenoiser
+from .model import KeyframeDenoiser, SequenceDenoiser, UnetSequenceDenoiser
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 # every config field the Stage I network or its training depends on
@@ -66,8 +66,8 @@ class CosmoH2GMethod(LearnedMethod):
         cfg: CosmoH2GConfig = self.config
         torch.manual_seed(cfg.seed)
         self.stage1 = None if cfg.single_stage else KeyframeDenoiser(cfg).eval()
-        self.stage2 = SequenceDenoiser(cfg).eval()
-        self.diffusion = Diffusion(cfg.diffusion_steps, cfg.schedule)
+        self.stage2 = (UnetSequenceDenoiser if cfg.denoiser == "unet1d" else SequenceDenoiser)(cfg).eval()
+        self.diffusion = Diffusion(cfg.diffusion_steps, cfg.schedule, cfg.prediction)
 
     def nets(self) -> dict[str, torch.nn.Module]:
         return {k: v for k, v in (("stage1", self.stage1), ("stage2", self.stage2)) if v is not None}
@@ -185,12 +185,7 @@ class CosmoH2GMethod(LearnedMethod):
                 "from": str(path), "from_checkpoint_hash": other.checkpoint_hash()}
 
     def _diffusion_loss(self, net, cond: torch.Tensor, x0: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-        t = self.diffusion.sample_timesteps(len(x0), gen)
-        noise = torch.randn(x0.shape, generator=gen)
-        pred = net(self.diffusion.q_sample(x0, t, noise), t, cond)
-        if pred.shape != x0.shape:  # a silent broadcast here would train on the wrong pairs
-            raise RuntimeError(f"denoiser output {tuple(pred.shape)} does not match the target {tuple(x0.shape)}")
-        return torch.mean((pred - x0) ** 2)
+        return self.diffusion.loss(lambda x_t, t: net(x_t, t, cond), x0, gen)
 
     # ================================================================== inference
     def _sample(self, net, cond: torch.Tensor, shape: tuple[int, ...], gen: torch.Generator,

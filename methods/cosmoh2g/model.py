@@ -19,6 +19,7 @@ from torch import nn
 from h2g_bench.learning.dit import FinalLayer, TokenDenoiser, zero_final
 from h2g_bench.learning.point_transformer import PointTransformerEncoder
 from h2g_bench.learning.representations import ORIENTATION_DIM, POSE_DIM
+from h2g_bench.learning.unet1d import ConditionalUnet1D
 
 from .config import CosmoH2GConfig
 
@@ -89,3 +90,32 @@ class SequenceDenoiser(nn.Module):
         s = self.seq_in(x_t) + self.frame_pos[:T] + self.token_type[4]
         h, c = self.denoiser(torch.cat([cond, s], dim=1), t)
         return self.seq_out(h[:, -T:], c)
+
+
+class UnetSequenceDenoiser(nn.Module):
+    """Diffusion Policy's single-stage network with the interface of :class:`SequenceDenoiser`.
+
+    The observation (object feature with contact map, and one narrow feature per hand frame,
+    flattened: DP's ``obs_as_global_cond``) conditions every residual block by FiLM; the keyframe
+    arguments of :meth:`encode` are ignored (there is no Stage I).
+    """
+
+    def __init__(self, cfg: CosmoH2GConfig):
+        super().__init__()
+        self.use_contact = cfg.use_contact_map
+        self.out_dim = POSE_DIM[cfg.representation]
+        self.object_encoder = _encoder(cfg, 1 if cfg.use_contact_map else 0)
+        self.hand_encoder = _encoder(cfg, 0)
+        self.hand_proj = nn.Linear(cfg.dim, cfg.unet_hand_dim)
+        self.unet = ConditionalUnet1D(self.out_dim, cfg.dim + cfg.n_frames * cfg.unet_hand_dim, cfg.unet_step_embed,
+                                      tuple(cfg.unet_dims), kernel=5, n_groups=8)
+
+    def encode(self, obj: torch.Tensor, contact: torch.Tensor, hand_seq: torch.Tensor, start: torch.Tensor | None = None,
+               end: torch.Tensor | None = None) -> torch.Tensor:
+        B, T = hand_seq.shape[:2]
+        fo = self.object_encoder(obj, contact.unsqueeze(-1) if self.use_contact else None)
+        fh = self.hand_proj(self.hand_encoder(hand_seq.reshape(B * T, *hand_seq.shape[2:]))).reshape(B, -1)
+        return torch.cat([fo, fh], dim=-1)
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        return self.unet(x_t, t, cond)
