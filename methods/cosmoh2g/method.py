@@ -146,8 +146,7 @@ class CosmoH2GMethod(LearnedMethod):
                 X.append(x), C.append(c), Hs.append(h), S.append(s)
                 Ks.append(ks + cfg.keyframe_noise * rng.standard_normal(ks.shape))
                 Ke.append(ke + cfg.keyframe_noise * rng.standard_normal(ke.shape))
-            cond = self.stage2.encode(_t(X), _t(C), _t(Hs), _t(Ks), _t(Ke))
-            return self._diffusion_loss(self.stage2, cond, _t(S), gen)
+            return self.sequence_loss(self.stage2.encode(_t(X), _t(C), _t(Hs), _t(Ks), _t(Ke)), _t(S), gen)
 
         report: dict[str, Any] = {"train_episodes": len(bank), "stages": {}}
         logs = {}
@@ -187,6 +186,15 @@ class CosmoH2GMethod(LearnedMethod):
     def _diffusion_loss(self, net, cond: torch.Tensor, x0: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
         return self.diffusion.loss(lambda x_t, t: net(x_t, t, cond), x0, gen)
 
+    # The two hooks a sequence model other than a denoiser (ACT's CVAE) overrides:
+    def sequence_loss(self, cond: torch.Tensor, target: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+        """Training loss of the sequence network on a batch of codes (B, T, d)."""
+        return self._diffusion_loss(self.stage2, cond, target, gen)
+
+    def sequence_code(self, cond: torch.Tensor, gen: torch.Generator, sampler: str | None, steps: int | None) -> np.ndarray:
+        """One generated code sequence (T, d) for a single condition."""
+        return self._sample(self.stage2, cond, (1, self.config.n_frames, self.stage2.out_dim), gen, sampler, steps)
+
     # ================================================================== inference
     def _sample(self, net, cond: torch.Tensor, shape: tuple[int, ...], gen: torch.Generator,
                 sampler: str | None, steps: int | None) -> np.ndarray:
@@ -215,7 +223,7 @@ class CosmoH2GMethod(LearnedMethod):
         cfg: CosmoH2GConfig = self.config
         X, C, Hs, ks, ke, _ = self._stage2_arrays(inp, rng, np.eye(3), start, end)
         cond = self.stage2.encode(_t(X)[None], _t(C)[None], _t(Hs)[None], _t(ks)[None], _t(ke)[None])
-        code = self._sample(self.stage2, cond, (1, cfg.n_frames, self.stage2.out_dim), gen, sampler, steps)
+        code = self.sequence_code(cond, gen, sampler, steps)
         if cfg.stage2 == "direct":
             return decode_pose(code, cfg.representation, inp.origin_start, cfg.scale)
         return decode_orientation(code, cfg.representation, cfg.scale)
