@@ -152,7 +152,7 @@ def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypat
         make_method("cosmoh2g-quat")
 
 
-@pytest.mark.parametrize("name", ["dit", "diffusion-policy"])
+@pytest.mark.parametrize("name", ["dit", "diffusion-policy", "act"])
 def test_single_stage_baselines_have_no_keyframe_stage_and_round_trip(smoke, tmp_path, name):
     from h2g_bench.registry import get_method_class
 
@@ -173,7 +173,38 @@ def test_single_stage_baselines_have_no_keyframe_stage_and_round_trip(smoke, tmp
     with pytest.raises(CheckpointError, match="stage1"):  # a two-stage checkpoint is not a single-stage one
         cfgj = json.loads((tmp_path / "ck" / "config.json").read_text())
         cfgj["config"].update(single_stage=False, stage2="ours", denoiser="transformer")
+        for k in [k for k in cfgj["config"] if k.startswith("act_")]:
+            cfgj["config"].pop(k)
         (tmp_path / "ck" / "config.json").write_text(json.dumps(cfgj))
         cls.load(tmp_path / "ck")
     with pytest.raises(ValueError, match="stage2='direct'"):
         make_config("tiny", single_stage=True)
+
+
+def _sequence_error(m, episodes):
+    """Mean keypoint distance (m) of the generated sequence to the paired gripper sequence."""
+    errs = []
+    for ep in episodes:
+        inp, tg = demo_inputs(ep, m.config.n_frames), gripper_targets(ep, m.config.n_frames)
+        P = m.sequence(inp, np.eye(4), np.eye(4), np.random.default_rng(0), torch.Generator().manual_seed(0), "ddim", 20)
+        errs.append(np.linalg.norm(tcp_to_keypoints(P) - tcp_to_keypoints(tg.seq), axis=-1).mean())
+    return float(np.mean(errs))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["dit", "diffusion-policy", "act"])
+def test_single_stage_baselines_overfit_a_handful_of_episodes(smoke, tmp_path, name):
+    from h2g_bench.registry import get_method_class
+
+    cls = get_method_class(name)
+    episodes = [smoke.load(i) for i in smoke.episode_ids("train")[:4]]
+    # DP's ε objective needs thousands of steps to fall far; with x₀ the same network overfits in
+    # seconds (the ε sampler is checked exactly in test_learning with a perfect noise predictor)
+    extra = {"prediction": "sample", "unet_dims": [32, 64]} if name == "diffusion-policy" else {}
+    m = cls(cls.make_config("tiny", steps_stage2=250, lr=2e-3, **TINY, **extra))
+    before = _sequence_error(m, episodes)
+    m.fit(episodes, workdir=tmp_path, resume=False, progress=False)
+    losses = [float(r.split(",")[1]) for r in (tmp_path / "stage2.log.csv").read_text().splitlines()[1:]]
+    assert losses[-1] < losses[0] / 3, (losses[0], losses[-1])
+    after = _sequence_error(m, episodes)
+    assert after < before / 2, (before, after)

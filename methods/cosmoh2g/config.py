@@ -24,7 +24,7 @@ from h2g_bench.learning.samples import SCALE
 from h2g_bench.registry import MethodConfig
 
 STAGE2_STRATEGIES = ("ours", "direct")
-DENOISERS = ("transformer", "unet1d")
+DENOISERS = ("transformer", "unet1d", "act")  # the sequence network (ACT's is a CVAE, not a denoiser)
 
 
 @dataclass
@@ -36,7 +36,7 @@ class CosmoH2GConfig(MethodConfig):
     use_end_action: bool = True
     stage2: str = "ours"
     single_stage: bool = False  # no Stage I, no keyframe tokens: the paper's single-stage DiT (Table 3)
-    denoiser: str = "transformer"  # or "unet1d": Diffusion Policy's ConditionalUnet1D (single-stage only)
+    denoiser: str = "transformer"  # or "unet1d" (Diffusion Policy) / "act" (ACT's CVAE); single-stage only
     prediction: str = "sample"  # what the denoiser predicts: x₀ ("sample", the paper's Eqs. 1–2) or "epsilon"
     # -- inputs -------------------------------------------------------------------------
     n_object_points: int = 256
@@ -84,9 +84,9 @@ class CosmoH2GConfig(MethodConfig):
             raise ValueError("single_stage generates the whole pose sequence: it needs stage2='direct'")
         if self.denoiser not in DENOISERS:
             raise ValueError(f"denoiser must be one of {DENOISERS}, got {self.denoiser!r}")
+        if self.denoiser != "transformer" and not self.single_stage:
+            raise ValueError(f"denoiser='{self.denoiser}' is a single-stage baseline: it needs single_stage=True")
         if self.denoiser == "unet1d":
-            if not self.single_stage:
-                raise ValueError("denoiser='unet1d' is the single-stage Diffusion Policy: it needs single_stage=True")
             if self.n_frames % 2 ** (len(self.unet_dims) - 1):
                 raise ValueError(f"n_frames ({self.n_frames}) must be divisible by {2 ** (len(self.unet_dims) - 1)}")
         if self.dim % self.heads:
@@ -108,11 +108,13 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def make_config(preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
+def make_config(preset: str = "cpu", config_class: type[CosmoH2GConfig] = CosmoH2GConfig,
+                **overrides: Any) -> CosmoH2GConfig:
+    """A preset with overrides; ``config_class`` is a subclass for methods with extra fields (ACT)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset '{preset}' (choose from {', '.join(PRESETS)})")
-    known = {f.name for f in fields(CosmoH2GConfig)}
+    known = {f.name for f in fields(config_class)}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ValueError(f"unknown CosmoH2G config field(s) {unknown}; known: {', '.join(sorted(known))}")
-    return replace(CosmoH2GConfig(), **{**PRESETS[preset], "preset": preset, **overrides})
+        raise ValueError(f"unknown {config_class.__name__} field(s) {unknown}; known: {', '.join(sorted(known))}")
+    return replace(config_class(), **{**PRESETS[preset], "preset": preset, **overrides})

@@ -66,8 +66,12 @@ class CosmoH2GMethod(LearnedMethod):
         cfg: CosmoH2GConfig = self.config
         torch.manual_seed(cfg.seed)
         self.stage1 = None if cfg.single_stage else KeyframeDenoiser(cfg).eval()
-        self.stage2 = (UnetSequenceDenoiser if cfg.denoiser == "unet1d" else SequenceDenoiser)(cfg).eval()
+        self.stage2 = self.build_sequence_model(cfg).eval()
         self.diffusion = Diffusion(cfg.diffusion_steps, cfg.schedule, cfg.prediction)
+
+    @staticmethod
+    def build_sequence_model(cfg: CosmoH2GConfig) -> torch.nn.Module:
+        return (UnetSequenceDenoiser if cfg.denoiser == "unet1d" else SequenceDenoiser)(cfg)
 
     def nets(self) -> dict[str, torch.nn.Module]:
         return {k: v for k, v in (("stage1", self.stage1), ("stage2", self.stage2)) if v is not None}
@@ -75,7 +79,7 @@ class CosmoH2GMethod(LearnedMethod):
     @classmethod
     def make_config(cls, preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
         """A preset (``cpu``, ``paper``, ``tiny``) with this variant's ablation switches applied."""
-        return make_config(preset, **{**cls.default_overrides, **overrides})
+        return make_config(preset, cls.config_class, **{**cls.default_overrides, **overrides})
 
     # ================================================================== inputs and targets
     def _stage1_arrays(self, inp: DemoInputs, which: str, rng: np.random.Generator, yaw: np.ndarray,

@@ -24,7 +24,7 @@ from h2g_bench.learning.unet1d import ConditionalUnet1D
 from .config import CosmoH2GConfig
 
 
-def _encoder(cfg: CosmoH2GConfig, features: int) -> PointTransformerEncoder:
+def point_encoder(cfg: CosmoH2GConfig, features: int) -> PointTransformerEncoder:
     return PointTransformerEncoder(in_features=features, planes=tuple(cfg.planes), blocks=tuple(cfg.blocks),
                                    out_dim=cfg.dim, k=cfg.knn)
 
@@ -34,8 +34,8 @@ class KeyframeDenoiser(nn.Module):
         super().__init__()
         self.use_contact = cfg.use_contact_map
         self.action_dim = POSE_DIM[cfg.representation]
-        self.object_encoder = _encoder(cfg, 1 if cfg.use_contact_map else 0)
-        self.hand_encoder = _encoder(cfg, 0)
+        self.object_encoder = point_encoder(cfg, 1 if cfg.use_contact_map else 0)
+        self.hand_encoder = point_encoder(cfg, 0)
         self.action_in = nn.Linear(self.action_dim, cfg.dim)
         self.token_type = nn.Parameter(torch.randn(3, cfg.dim) * 0.02)
         self.denoiser = TokenDenoiser(cfg.dim, cfg.depth_stage1, cfg.heads)
@@ -62,8 +62,8 @@ class SequenceDenoiser(nn.Module):
         self.n_frames = cfg.n_frames
         key_dim = POSE_DIM[cfg.representation]
         self.out_dim = key_dim if cfg.stage2 == "direct" else ORIENTATION_DIM[cfg.representation]
-        self.object_encoder = _encoder(cfg, 1 if cfg.use_contact_map else 0)
-        self.hand_encoder = _encoder(cfg, 0)
+        self.object_encoder = point_encoder(cfg, 1 if cfg.use_contact_map else 0)
+        self.hand_encoder = point_encoder(cfg, 0)
         self.key_in = nn.Linear(key_dim, cfg.dim) if self.use_keys else None
         self.seq_in = nn.Linear(self.out_dim, cfg.dim)
         self.frame_pos = nn.Parameter(torch.randn(cfg.n_frames, cfg.dim) * 0.02)
@@ -104,8 +104,8 @@ class UnetSequenceDenoiser(nn.Module):
         super().__init__()
         self.use_contact = cfg.use_contact_map
         self.out_dim = POSE_DIM[cfg.representation]
-        self.object_encoder = _encoder(cfg, 1 if cfg.use_contact_map else 0)
-        self.hand_encoder = _encoder(cfg, 0)
+        self.object_encoder = point_encoder(cfg, 1 if cfg.use_contact_map else 0)
+        self.hand_encoder = point_encoder(cfg, 0)
         self.hand_proj = nn.Linear(cfg.dim, cfg.unet_hand_dim)
         self.unet = ConditionalUnet1D(self.out_dim, cfg.dim + cfg.n_frames * cfg.unet_hand_dim, cfg.unet_step_embed,
                                       tuple(cfg.unet_dims), kernel=5, n_groups=8)

@@ -36,7 +36,8 @@ class DiffusionPolicy(CosmoH2GMethod):
 
     @classmethod
     def make_config(cls, preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
-        return make_config(preset, **{**DP_PRESETS.get(preset, {}), **cls.default_overrides, **overrides})
+        return make_config(preset, cls.config_class, **{**DP_PRESETS.get(preset, {}), **cls.default_overrides,
+                                                        **overrides})
 
 
 __all__ = ["DP_PRESETS", "DiffusionPolicy"]

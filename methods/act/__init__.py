@@ -1,0 +1,122 @@
+"""``act``: the single-stage ACT baseline (paper Table 3; reference §6) — a CVAE with a DETR-style
+transformer that outputs the whole gripper pose sequence as one action chunk.
+
+Adapted to the benchmark (reference §6 [A]): the image tokens become point tokens — the object
+feature (points + contact map) and one feature per hand frame, from the same Point Transformer
+encoders as CosmoH2G; there is no robot state (``qpos``) because the plan is made once, before
+execution, from the demonstration alone. The chunk is the whole manipulation (``n_frames`` frames,
+three-keypoint codes), so temporal ensembling has nothing to combine and is not used. Training:
+L1 on the chunk + ``kl_weight`` · KL (ACT's 10); the CVAE encoder sees [CLS, object, actions] and is
+dropped at test time, where z = 0. Decoder outputs are read from the last layer (the original reads
+the first — a known quirk, issues tonyzhaozh/act#10, #25, #52).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from h2g_bench.learning.representations import POSE_DIM
+from h2g_bench.methods.cosmoh2g.config import CosmoH2GConfig
+from h2g_bench.methods.cosmoh2g.method import CosmoH2GMethod
+from h2g_bench.methods.cosmoh2g.model import point_encoder
+from h2g_bench.registry import register_method
+
+
+@dataclass
+class ACTConfig(CosmoH2GConfig):
+    act_enc_layers: int = 2  # ACT: 4 (CVAE encoder and transformer encoder)
+    act_dec_layers: int = 3  # ACT: 7
+    act_ff: int = 512  # ACT: 3200
+    act_latent: int = 32
+    act_kl_weight: float = 10.0
+    act_dropout: float = 0.1
+
+
+def sinusoid_table(n: int, d: int) -> torch.Tensor:
+    pos = torch.arange(n, dtype=torch.float32)[:, None]
+    div = torch.exp(torch.arange(0, d, 2, dtype=torch.float32) * (-math.log(10000.0) / d))
+    t = torch.zeros(n, d)
+    t[:, 0::2], t[:, 1::2] = torch.sin(pos * div), torch.cos(pos * div)
+    return t
+
+
+class ACTSequenceModel(nn.Module):
+    def __init__(self, cfg: ACTConfig):
+        super().__init__()
+        d, T = cfg.dim, cfg.n_frames
+        self.use_contact, self.n_frames, self.latent = cfg.use_contact_map, T, cfg.act_latent
+        self.out_dim = POSE_DIM[cfg.representation]
+        self.object_encoder = point_encoder(cfg, 1 if cfg.use_contact_map else 0)
+        self.hand_encoder = point_encoder(cfg, 0)
+
+        def enc(n):
+            return nn.TransformerEncoder(nn.TransformerEncoderLayer(d, cfg.heads, cfg.act_ff, cfg.act_dropout,
+                                                                    batch_first=True), n, enable_nested_tensor=False)
+
+        # CVAE encoder (training only): [CLS, object, a_1..a_T] → (μ, log σ²)
+        self.cls = nn.Parameter(torch.zeros(1, 1, d))
+        self.action_in = nn.Linear(self.out_dim, d)
+        self.register_buffer("vae_pos", sinusoid_table(T + 2, d), persistent=False)
+        self.vae_encoder = enc(cfg.act_enc_layers)
+        self.to_latent = nn.Linear(d, 2 * cfg.act_latent)
+        # policy: encoder over [z, object, hand frames], decoder with T learned queries
+        self.z_in = nn.Linear(cfg.act_latent, d)
+        self.src_pos = nn.Parameter(torch.randn(T + 2, d) * 0.02)
+        self.encoder = enc(cfg.act_enc_layers)
+        self.queries = nn.Parameter(torch.randn(T, d) * 0.02)
+        self.decoder = nn.TransformerDecoder(nn.TransformerDecoderLayer(d, cfg.heads, cfg.act_ff, cfg.act_dropout,
+                                                                        batch_first=True), cfg.act_dec_layers)
+        self.head = nn.Linear(d, self.out_dim)
+
+    def encode(self, obj, contact, hand_seq, start=None, end=None) -> torch.Tensor:
+        """Observation tokens (B, 1 + T, d): the object, then one per hand frame."""
+        B, T = hand_seq.shape[:2]
+        fo = self.object_encoder(obj, contact.unsqueeze(-1) if self.use_contact else None)
+        fh = self.hand_encoder(hand_seq.reshape(B * T, *hand_seq.shape[2:])).reshape(B, T, -1)
+        return torch.cat([fo.unsqueeze(1), fh], dim=1)
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor | None = None):
+        """→ (chunk (B, T, out), μ, log σ²); without ``actions`` z = 0 (test time) and μ = log σ² = None."""
+        B = obs.shape[0]
+        if actions is not None:
+            toks = torch.cat([self.cls.expand(B, -1, -1), obs[:, :1], self.action_in(actions)], dim=1)
+            h = self.vae_encoder(toks + self.vae_pos[: toks.shape[1]])
+            mu, logvar = self.to_latent(h[:, 0]).chunk(2, dim=-1)
+            z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+        else:
+            mu = logvar = None
+            z = torch.zeros(B, self.latent)
+        src = torch.cat([self.z_in(z).unsqueeze(1), obs], dim=1)
+        memory = self.encoder(src + self.src_pos[: src.shape[1]])
+        out = self.decoder(self.queries.expand(B, -1, -1), memory)
+        return self.head(out), mu, logvar
+
+
+@register_method("act")
+class ACT(CosmoH2GMethod):
+    """Single-stage ACT baseline: CVAE + transformer, the whole pose sequence as one chunk (Table 3)."""
+
+    config_class = ACTConfig
+    default_overrides = {"single_stage": True, "stage2": "direct", "denoiser": "act"}
+    checkpoint_dir = Path(__file__).parent / "checkpoints"
+
+    @staticmethod
+    def build_sequence_model(cfg: ACTConfig) -> nn.Module:
+        return ACTSequenceModel(cfg)
+
+    def sequence_loss(self, cond: torch.Tensor, target: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+        pred, mu, logvar = self.stage2(cond, target)
+        kl = torch.mean(torch.sum(-0.5 * (1 + logvar - mu**2 - logvar.exp()), dim=-1))
+        return torch.mean(torch.abs(pred - target)) + self.config.act_kl_weight * kl
+
+    def sequence_code(self, cond, gen, sampler, steps) -> np.ndarray:
+        return self.stage2(cond)[0][0].double().numpy()
+
+
+__all__ = ["ACT", "ACTConfig", "ACTSequenceModel"]
