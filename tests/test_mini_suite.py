@@ -55,6 +55,7 @@ def test_mini_splits_are_by_object_and_categories_match(mini):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_shipped_cosmoh2g_plans_every_test_episode_of_mini(mini):
     """Inference (fast sampler, to keep this under a few minutes) yields a valid plan everywhere."""
     from h2g_bench.methods.cosmoh2g import CosmoH2G
