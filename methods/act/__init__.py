@@ -24,7 +24,7 @@ from torch import nn
 from h2g_bench.learning.representations import POSE_DIM
 from h2g_bench.methods.cosmoh2g.config import CosmoH2GConfig
 from h2g_bench.methods.cosmoh2g.method import CosmoH2GMethod
-from h2g_bench.methods.cosmoh2g.model import point_encoder
+from h2g_bench.methods.cosmoh2g.model import PointObservation
 from h2g_bench.registry import register_method
 
 
@@ -46,14 +46,13 @@ def sinusoid_table(n: int, d: int) -> torch.Tensor:
     return t
 
 
-class ACTSequenceModel(nn.Module):
+class ACTSequenceModel(PointObservation):
     def __init__(self, cfg: ACTConfig):
         super().__init__()
         d, T = cfg.dim, cfg.n_frames
-        self.use_contact, self.n_frames, self.latent = cfg.use_contact_map, T, cfg.act_latent
+        self.init_encoders(cfg)
+        self.n_frames, self.latent = T, cfg.act_latent
         self.out_dim = POSE_DIM[cfg.representation]
-        self.object_encoder = point_encoder(cfg, 1 if cfg.use_contact_map else 0)
-        self.hand_encoder = point_encoder(cfg, 0)
 
         def enc(n):
             return nn.TransformerEncoder(nn.TransformerEncoderLayer(d, cfg.heads, cfg.act_ff, cfg.act_dropout,
@@ -76,10 +75,7 @@ class ACTSequenceModel(nn.Module):
 
     def encode(self, obj, contact, hand_seq, start=None, end=None) -> torch.Tensor:
         """Observation tokens (B, 1 + T, d): the object, then one per hand frame."""
-        B, T = hand_seq.shape[:2]
-        fo = self.object_encoder(obj, contact.unsqueeze(-1) if self.use_contact else None)
-        fh = self.hand_encoder(hand_seq.reshape(B * T, *hand_seq.shape[2:])).reshape(B, T, -1)
-        return torch.cat([fo.unsqueeze(1), fh], dim=1)
+        return torch.cat([self.encode_object(obj, contact).unsqueeze(1), self.encode_hand_frames(hand_seq)], dim=1)
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor | None = None):
         """→ (chunk (B, T, out), μ, log σ²); without ``actions`` z = 0 (test time) and μ = log σ² = None."""
