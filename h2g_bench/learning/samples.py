@@ -41,12 +41,11 @@ def manipulation_window(demo: Demo | Episode) -> tuple[int, int]:
 def resample_poses(P: np.ndarray, s_src: np.ndarray, s_dst: np.ndarray) -> np.ndarray:
     """Poses (N, 4, 4) at increasing parameters ``s_src`` → poses at ``s_dst`` (SLERP + lerp)."""
     s_src = np.asarray(s_src, dtype=float)
+    if len(s_src) == 1:
+        return np.repeat(np.asarray(P[:1], dtype=float), len(s_dst), axis=0)
     out = np.empty((len(s_dst), 4, 4))
     for i, s in enumerate(np.clip(s_dst, s_src[0], s_src[-1])):
-        j = int(np.clip(np.searchsorted(s_src, s, side="right") - 1, 0, len(s_src) - 2)) if len(s_src) > 1 else 0
-        if len(s_src) == 1:
-            out[i] = P[0]
-            continue
+        j = int(np.clip(np.searchsorted(s_src, s, side="right") - 1, 0, len(s_src) - 2))
         u = (s - s_src[j]) / max(s_src[j + 1] - s_src[j], 1e-12)
         out[i] = make_pose(slerp(P[j, :3, :3], P[j + 1, :3, :3], u), (1 - u) * P[j, :3, 3] + u * P[j + 1, :3, 3])
     return out

@@ -154,7 +154,6 @@ class CosmoH2GMethod(LearnedMethod):
 
         report: dict[str, Any] = {"train_episodes": len(bank), "stages": {}}
         logs = {}
-        torch.set_num_threads(max(1, torch.get_num_threads()))
         plan = ((1, "stage1", loss_stage1, cfg.steps_stage1), (2, "stage2", loss_stage2, cfg.steps_stage2))
         for stage, net, fn, steps in plan:
             if stage not in stages:
