@@ -16,6 +16,7 @@ from h2g_bench.methods.cosmoh2g.model import KeyframeDenoiser, SequenceDenoiser
 from h2g_bench.registry import CheckpointError, make_method, stale_warning
 
 TINY = dict(yaw_augment=False, keyframe_noise=0.0)
+SINGLE_STAGE = ["dit", "diffusion-policy", "act", "track2act", "im2flow2act"]
 
 
 @pytest.mark.parametrize("rep,dim", [("keypoints", 9), ("matrix", 12), ("quat", 7)])
@@ -136,23 +137,13 @@ def test_plans_are_finite_proper_and_reproducible(tiny_checkpoint, smoke, sample
     assert np.array_equal(p.poses, q.poses)
 
 
-def test_shipped_checkpoint_loads_strictly_against_the_current_code():
-    path = CosmoH2G.shipped_checkpoint()
-    assert (path / "model.pt").exists(), f"the repository must ship {path}"
-    m = CosmoH2G.from_defaults()
-    prov = json.loads((path / "provenance.json").read_text())
-    assert m.checkpoint_hash() == prov["checkpoint_hash"]
-    assert prov["suite"] == "mini" and prov["command"].startswith("h2g-bench train --method cosmoh2g")
-    assert (path / "model.pt").stat().st_size < 20e6
-
-
 def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypatch, tmp_path):
     monkeypatch.setattr(VARIANTS["cosmoh2g-quat"], "checkpoint_dir", tmp_path)
     with pytest.raises(CheckpointError, match="h2g-bench train --method cosmoh2g-quat"):
         make_method("cosmoh2g-quat")
 
 
-@pytest.mark.parametrize("name", ["dit", "diffusion-policy", "act"])
+@pytest.mark.parametrize("name", SINGLE_STAGE)
 def test_single_stage_baselines_have_no_keyframe_stage_and_round_trip(smoke, tmp_path, name):
     from h2g_bench.registry import get_method_class
 
@@ -192,7 +183,7 @@ def _sequence_error(m, episodes):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["dit", "diffusion-policy", "act"])
+@pytest.mark.parametrize("name", SINGLE_STAGE)
 def test_single_stage_baselines_overfit_a_handful_of_episodes(smoke, tmp_path, name):
     from h2g_bench.registry import get_method_class
 
@@ -200,7 +191,8 @@ def test_single_stage_baselines_overfit_a_handful_of_episodes(smoke, tmp_path, n
     episodes = [smoke.load(i) for i in smoke.episode_ids("train")[:4]]
     # DP's ε objective needs thousands of steps to fall far; with x₀ the same network overfits in
     # seconds (the ε sampler is checked exactly in test_learning with a perfect noise predictor)
-    extra = {"prediction": "sample", "unet_dims": [32, 64]} if name == "diffusion-policy" else {}
+    extra = {"diffusion-policy": {"prediction": "sample", "unet_dims": [32, 64]},
+             "im2flow2act": {"prediction": "sample", "unet_dims": [32, 64]}}.get(name, {})
     m = cls(cls.make_config("tiny", steps_stage2=250, lr=2e-3, **TINY, **extra))
     before = _sequence_error(m, episodes)
     m.fit(episodes, workdir=tmp_path, resume=False, progress=False)
@@ -208,3 +200,35 @@ def test_single_stage_baselines_overfit_a_handful_of_episodes(smoke, tmp_path, n
     assert losses[-1] < losses[0] / 3, (losses[0], losses[-1])
     after = _sequence_error(m, episodes)
     assert after < before / 2, (before, after)
+
+
+def test_track2act_starts_from_the_retargeted_plan_and_learns_a_residual(smoke):
+    from h2g_bench.methods.track2act import Track2Act, initial_actions
+
+    m = Track2Act(Track2Act.make_config("tiny"))
+    assert not m.config.use_contact_map  # "none of the baselines takes a contact map as input"
+    inp = demo_inputs(smoke.demo(smoke.episode_ids("test")[0]), m.config.n_frames)
+    P = m.sequence(inp, np.eye(4), np.eye(4), np.random.default_rng(0), torch.Generator().manual_seed(0))
+    # the residual head starts at zero: the untrained model returns the retargeted initial actions
+    assert np.allclose(tcp_to_keypoints(P), tcp_to_keypoints(initial_actions(inp, m.config.n_frames)), atol=1e-5)
+
+
+def test_im2flow2act_sees_the_observed_2d_flow_and_nothing_of_the_hand(smoke):
+    from h2g_bench.methods.im2flow2act import Im2Flow2Act
+
+    m = Im2Flow2Act(Im2Flow2Act.make_config("tiny"))
+    assert m.config.denoiser == "flow" and m.config.prediction == "epsilon" and m.config.sample_steps == 16
+    with pytest.raises(ValueError, match="yaw_augment"):
+        Im2Flow2Act.make_config("tiny", yaw_augment=True)
+    demo = smoke.demo(smoke.episode_ids("test")[0])
+
+    def cond(d):
+        args, _ = m._stage2_arrays(demo_inputs(d, m.config.n_frames), np.random.default_rng(0), np.eye(3), np.eye(4),
+                                   np.eye(4))
+        return m.stage2.eval().encode(*(torch.as_tensor(a, dtype=torch.float32)[None] for a in args))
+
+    base = cond(demo)
+    demo.arrays["hand_points"] = demo.arrays["hand_points"] + 0.05  # the hand is not an input
+    assert torch.equal(cond(demo), base)
+    demo.arrays["object_tracks_2d"] = demo.arrays["object_tracks_2d"] + 40.0  # the flow is
+    assert not torch.allclose(cond(demo), base)

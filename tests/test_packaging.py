@@ -67,18 +67,3 @@ def test_gym_make_without_a_prior_import(smoke_root):
     out = subprocess.run([sys.executable, "-c", code, str(smoke_root)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().startswith("test-")
-
-
-def test_shipped_checkpoints_are_package_data():
-    """A wheel must carry the shipped checkpoints (their files match the package-data globs)."""
-    import fnmatch
-    import tomllib
-
-    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
-    globs = cfg["h2g_bench.methods.cosmoh2g"]
-    base = ROOT / "methods" / "cosmoh2g"
-    files = [p for p in (base / "checkpoints").rglob("*") if p.is_file() and "train_state" not in p.parts]
-    assert files
-    for p in files:
-        rel = p.relative_to(base).as_posix()
-        assert any(fnmatch.fnmatch(rel, g) for g in globs), f"{rel} would be left out of the wheel"

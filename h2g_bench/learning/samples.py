@@ -18,7 +18,8 @@ centroid at the relevant frame and multiplied by ``scale`` so that codes are O(1
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -68,6 +69,10 @@ class DemoInputs:
     hand_seq: np.ndarray  # (n_frames, M_h, 3) world
     window: tuple[int, int]  # hand frames of grasp and release
     timestamps: np.ndarray  # hand time stamps over the window
+    # the Demo (or, in training, the Episode) these came from, for a method's own inputs (Track2Act's
+    # retargeted actions, Im2Flow2Act's 2-D tracks); methods read only its Demo fields
+    source: Any = None
+    cache: dict[str, Any] = field(default_factory=dict, repr=False)  # a method's derived inputs, computed once
 
 
 def demo_inputs(demo: Demo | Episode, n_frames: int) -> DemoInputs:
@@ -81,7 +86,7 @@ def demo_inputs(demo: Demo | Episode, n_frames: int) -> DemoInputs:
         contact_start=np.asarray(demo.contact_map_start, dtype=float),
         contact_end=np.asarray(demo.contact_map_end, dtype=float),
         hand_start=H[g0], hand_end=H[g1], hand_seq=H[frame_indices(g0, g1, n_frames)], window=(g0, g1),
-        timestamps=np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1],
+        timestamps=np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1], source=demo,
     )
 
 

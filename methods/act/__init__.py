@@ -13,15 +13,16 @@ the first — a known quirk, issues tonyzhaozh/act#10, #25, #52).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from h2g_bench.learning.representations import POSE_DIM
+from h2g_bench.learning.transformer import sinusoid_table, transformer_encoder
 from h2g_bench.methods.cosmoh2g.config import CosmoH2GConfig
 from h2g_bench.methods.cosmoh2g.method import CosmoH2GMethod
 from h2g_bench.methods.cosmoh2g.model import PointObservation
@@ -38,12 +39,13 @@ class ACTConfig(CosmoH2GConfig):
     act_dropout: float = 0.1
 
 
-def sinusoid_table(n: int, d: int) -> torch.Tensor:
-    pos = torch.arange(n, dtype=torch.float32)[:, None]
-    div = torch.exp(torch.arange(0, d, 2, dtype=torch.float32) * (-math.log(10000.0) / d))
-    t = torch.zeros(n, d)
-    t[:, 0::2], t[:, 1::2] = torch.sin(pos * div), torch.cos(pos * div)
-    return t
+# ACT's own sizes for its paper preset (hidden 512, 8 heads, 4 encoder / 7 decoder layers, feed-forward 3200,
+# AdamW 1e-5 with weight decay 1e-4); the CPU preset keeps CosmoH2G's width and the small stacks above
+ACT_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {"dim": 512, "heads": 8, "act_enc_layers": 4, "act_dec_layers": 7, "act_ff": 3200, "lr": 1e-5,
+              "weight_decay": 1e-4},
+    "tiny": {"act_enc_layers": 1, "act_dec_layers": 1, "act_ff": 64, "act_latent": 8},
+}
 
 
 class ACTSequenceModel(PointObservation):
@@ -55,8 +57,7 @@ class ACTSequenceModel(PointObservation):
         self.out_dim = POSE_DIM[cfg.representation]
 
         def enc(n):
-            return nn.TransformerEncoder(nn.TransformerEncoderLayer(d, cfg.heads, cfg.act_ff, cfg.act_dropout,
-                                                                    batch_first=True), n, enable_nested_tensor=False)
+            return transformer_encoder(d, cfg.heads, cfg.act_ff, cfg.act_dropout, n)
 
         # CVAE encoder (training only): [CLS, object, a_1..a_T] → (μ, log σ²)
         self.cls = nn.Parameter(torch.zeros(1, 1, d))
@@ -99,6 +100,7 @@ class ACT(CosmoH2GMethod):
     """Single-stage ACT baseline: CVAE + transformer, the whole pose sequence as one chunk (Table 3)."""
 
     config_class = ACTConfig
+    preset_overrides = ACT_PRESETS
     default_overrides = {"single_stage": True, "stage2": "direct", "denoiser": "act"}
     checkpoint_dir = Path(__file__).parent / "checkpoints"
 
@@ -115,4 +117,4 @@ class ACT(CosmoH2GMethod):
         return self.stage2(cond)[0][0].double().numpy()
 
 
-__all__ = ["ACT", "ACTConfig", "ACTSequenceModel"]
+__all__ = ["ACT", "ACTConfig", "ACTSequenceModel", "ACT_PRESETS"]

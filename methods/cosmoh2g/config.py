@@ -24,7 +24,9 @@ from h2g_bench.learning.samples import SCALE
 from h2g_bench.registry import MethodConfig
 
 STAGE2_STRATEGIES = ("ours", "direct")
-DENOISERS = ("transformer", "unet1d", "act")  # the sequence network (ACT's is a CVAE, not a denoiser)
+# the sequence network: CosmoH2G's/DiT's transformer denoiser, Diffusion Policy's U-Net, ACT's CVAE,
+# Track2Act's residual regressor, Im2Flow2Act's flow-conditioned U-Net
+DENOISERS = ("transformer", "unet1d", "act", "residual", "flow")
 
 
 @dataclass
@@ -86,7 +88,7 @@ class CosmoH2GConfig(MethodConfig):
             raise ValueError(f"denoiser must be one of {DENOISERS}, got {self.denoiser!r}")
         if self.denoiser != "transformer" and not self.single_stage:
             raise ValueError(f"denoiser='{self.denoiser}' is a single-stage baseline: it needs single_stage=True")
-        if self.denoiser == "unet1d":
+        if self.denoiser in ("unet1d", "flow"):  # the U-Net halves the sequence len(unet_dims) - 1 times
             if self.n_frames % 2 ** (len(self.unet_dims) - 1):
                 raise ValueError(f"n_frames ({self.n_frames}) must be divisible by {2 ** (len(self.unet_dims) - 1)}")
         if self.dim % self.heads:

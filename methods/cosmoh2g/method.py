@@ -76,10 +76,14 @@ class CosmoH2GMethod(LearnedMethod):
     def nets(self) -> dict[str, torch.nn.Module]:
         return {k: v for k, v in (("stage1", self.stage1), ("stage2", self.stage2)) if v is not None}
 
+    # a baseline's own sizes per preset, applied over CosmoH2G's preset (Diffusion Policy's U-Net widths, ...)
+    preset_overrides: dict[str, dict[str, Any]] = {}
+
     @classmethod
     def make_config(cls, preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
-        """A preset (``cpu``, ``paper``, ``tiny``) with this variant's ablation switches applied."""
-        return make_config(preset, cls.config_class, **{**cls.default_overrides, **overrides})
+        """A preset (``cpu``, ``paper``, ``tiny``) with this method's preset sizes and switches applied."""
+        return make_config(preset, cls.config_class, **{**cls.preset_overrides.get(preset, {}), **cls.default_overrides,
+                                                        **overrides})
 
     # ================================================================== inputs and targets
     def _stage1_arrays(self, inp: DemoInputs, which: str, rng: np.random.Generator, yaw: np.ndarray,
@@ -96,7 +100,14 @@ class CosmoH2GMethod(LearnedMethod):
         return X, cm[io_], Hh, code
 
     def _stage2_arrays(self, inp: DemoInputs, rng: np.random.Generator, yaw: np.ndarray, start: np.ndarray,
-                       end: np.ndarray, seq: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+                       end: np.ndarray, seq: np.ndarray | None = None,
+                       key_noise: float | None = None) -> tuple[tuple[np.ndarray, ...], np.ndarray | None]:
+        """One sample of the sequence network: (the arguments of its ``encode``, the target code).
+
+        A subclass whose network sees other inputs (Track2Act's initial actions, Im2Flow2Act's
+        object flow) overrides this and keeps the contract. ``key_noise`` (training only, drawn
+        even when 0 so that the random stream does not depend on its value) perturbs the keyframe codes.
+        """
         cfg: CosmoH2GConfig = self.config
         o = inp.origin_start
         io_ = subsample(rng, len(inp.object_start), cfg.n_object_points)
@@ -110,7 +121,10 @@ class CosmoH2GMethod(LearnedMethod):
             sy = yaw_pose(seq, yaw, o)
             code = (encode_pose(sy, cfg.representation, o, cfg.scale) if cfg.stage2 == "direct"
                     else encode_orientation(sy[:, :3, :3], cfg.representation, cfg.scale))
-        return X, inp.contact_start[io_], Hs, ks, ke, code
+        if key_noise is not None:
+            ks = ks + key_noise * rng.standard_normal(ks.shape)
+            ke = ke + key_noise * rng.standard_normal(ke.shape)
+        return (X, inp.contact_start[io_], Hs, ks, ke), code
 
     # ================================================================== training
     def fit(self, train_episodes: list[Episode], *, config: Any = None, progress: bool = True,
@@ -142,15 +156,13 @@ class CosmoH2GMethod(LearnedMethod):
             return self._diffusion_loss(self.stage1, self.stage1.encode(_t(X), _t(C), _t(Hh)), _t(A), gen)
 
         def loss_stage2(step, rng, gen):
-            X, C, Hs, Ks, Ke, S = [], [], [], [], [], []
+            args, S = [], []
             for i in rng.integers(len(bank), size=B):
                 tg = bank.targets[i]
-                x, c, h, ks, ke, s = self._stage2_arrays(bank.inputs[i], rng, bank.random_yaw(rng, cfg.yaw_augment),
-                                                         tg.start, tg.end, tg.seq)
-                X.append(x), C.append(c), Hs.append(h), S.append(s)
-                Ks.append(ks + cfg.keyframe_noise * rng.standard_normal(ks.shape))
-                Ke.append(ke + cfg.keyframe_noise * rng.standard_normal(ke.shape))
-            return self.sequence_loss(self.stage2.encode(_t(X), _t(C), _t(Hs), _t(Ks), _t(Ke)), _t(S), gen)
+                a, s = self._stage2_arrays(bank.inputs[i], rng, bank.random_yaw(rng, cfg.yaw_augment),
+                                           tg.start, tg.end, tg.seq, key_noise=cfg.keyframe_noise)
+                args.append(a), S.append(s)
+            return self.sequence_loss(self.stage2.encode(*(_t(col) for col in zip(*args))), _t(S), gen)
 
         report: dict[str, Any] = {"train_episodes": len(bank), "stages": {}}
         logs = {}
@@ -224,8 +236,8 @@ class CosmoH2GMethod(LearnedMethod):
                  gen: torch.Generator, sampler: str | None = None, steps: int | None = None) -> np.ndarray:
         """Stage II: (n_frames, 3, 3) orientations, or (n_frames, 4, 4) poses for ``direct``."""
         cfg: CosmoH2GConfig = self.config
-        X, C, Hs, ks, ke, _ = self._stage2_arrays(inp, rng, np.eye(3), start, end)
-        cond = self.stage2.encode(_t(X)[None], _t(C)[None], _t(Hs)[None], _t(ks)[None], _t(ke)[None])
+        args, _ = self._stage2_arrays(inp, rng, np.eye(3), start, end)
+        cond = self.stage2.encode(*(_t(a)[None] for a in args))
         code = self.sequence_code(cond, gen, sampler, steps)
         if cfg.stage2 == "direct":
             return decode_pose(code, cfg.representation, inp.origin_start, cfg.scale)

@@ -14,7 +14,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from h2g_bench.methods.cosmoh2g.config import CosmoH2GConfig, make_config
 from h2g_bench.methods.cosmoh2g.method import CosmoH2GMethod
 from h2g_bench.registry import register_method
 
@@ -32,12 +31,8 @@ class DiffusionPolicy(CosmoH2GMethod):
 
     default_overrides = {"single_stage": True, "stage2": "direct", "denoiser": "unet1d", "prediction": "epsilon",
                          "diffusion_steps": 100, "sample_steps": 100}
+    preset_overrides = DP_PRESETS
     checkpoint_dir = Path(__file__).parent / "checkpoints"
-
-    @classmethod
-    def make_config(cls, preset: str = "cpu", **overrides: Any) -> CosmoH2GConfig:
-        return make_config(preset, cls.config_class, **{**DP_PRESETS.get(preset, {}), **cls.default_overrides,
-                                                        **overrides})
 
 
 __all__ = ["DP_PRESETS", "DiffusionPolicy"]

@@ -88,29 +88,35 @@ def smooth_rotations(R: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
+def retarget_sequence(demo: Demo) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed TCP poses (N_h, 4, 4) and apertures (N_h,) of every hand frame (steps 1–4 and the
+    smoothing); frames the estimator missed hold the last valid frame. Track2Act's initial actions."""
+    kp = np.asarray(demo.hand_keypoints, dtype=float)[:, MANO_TO_OPENPOSE]
+    valid = np.asarray(demo.hand_valid, dtype=bool)
+    poses, widths = [], []
+    last = None
+    for i in range(len(kp)):
+        if valid[i] or last is None:
+            last = retarget_frame(kp[i])
+        poses.append(last[0])
+        widths.append(last[1])
+    P = np.stack(poses)
+    P[:, :3, 3] = gaussian_filter1d(P[:, :3, 3], POS_SIGMA_FRAMES, axis=0, mode="nearest")
+    P[:, :3, :3] = smooth_rotations(P[:, :3, :3], ROT_SIGMA_FRAMES)
+    return P, np.array(widths)
+
+
 @register_method("retarget")
 class RetargetMethod(BaseMethod):
     """Phantom-style rule-based retargeting from the 21 hand keypoints."""
 
     def plan(self, demo: Demo, *, rng: np.random.Generator) -> GripperPlan:
-        kp = np.asarray(demo.hand_keypoints, dtype=float)[:, MANO_TO_OPENPOSE]
-        valid = np.asarray(demo.hand_valid, dtype=bool)
-        poses, widths = [], []
-        last = None
-        for i in range(len(kp)):
-            if valid[i] or last is None:
-                last = retarget_frame(kp[i])
-            poses.append(last[0])
-            widths.append(last[1])
-        P = np.stack(poses)
-        w = np.array(widths)
+        P, w = retarget_sequence(demo)
         thresh = w.min() + 0.2 * (w.max() - w.min())
         below = np.flatnonzero(w < thresh)
         if len(below) < 2:
             raise PlanError("the hand never closes (no frame below the open/close threshold)")
         a, b = below[0], below[-1]
-        P[:, :3, 3] = gaussian_filter1d(P[:, :3, 3], POS_SIGMA_FRAMES, axis=0, mode="nearest")
-        P[:, :3, :3] = smooth_rotations(P[:, :3, :3], ROT_SIGMA_FRAMES)
         seg = P[a : b + 1]
         t = np.asarray(demo.hand_timestamps, dtype=float)[a : b + 1]
         return GripperPlan(poses=seg, timestamps=t, closed=np.ones(len(seg), dtype=bool), arm="auto",

@@ -1,0 +1,75 @@
+"""Every learned method ships a trained CPU checkpoint for the default suite, and the committed
+leaderboard rows were produced by exactly those weights.
+
+This is what lets ``h2g-bench run --method NAME`` work on a fresh machine without training, and
+what keeps ``leaderboard/`` honest: a retrained checkpoint without rerun rows fails here.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from h2g_bench.registry import available_methods, get_method_class
+
+ROOT = Path(__file__).resolve().parent.parent
+RUNS = ROOT / "leaderboard" / "runs" / "mini"
+LEARNED = [n for n in available_methods() if getattr(get_method_class(n), "learned", False)]
+
+
+def test_the_learned_methods_are_the_papers():
+    assert set(LEARNED) == {"cosmoh2g", "cosmoh2g-no-contact-map", "cosmoh2g-no-end-action", "cosmoh2g-matrix",
+                            "cosmoh2g-quat", "direct", "dit", "diffusion-policy", "act", "track2act", "im2flow2act"}
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_shipped_checkpoint_loads_strictly_and_says_where_it_came_from(name):
+    cls = get_method_class(name)
+    path = cls.shipped_checkpoint()
+    assert (path / "model.pt").exists(), f"{name}: the repository must ship {path}"
+    prov = json.loads((path / "provenance.json").read_text())
+    m = cls.from_defaults()  # strict load against the current model code
+    assert m.checkpoint_hash() == prov["checkpoint_hash"]
+    assert prov["suite"] == "mini" and prov["command"].startswith(f"h2g-bench train --method {name} ")
+    assert prov["seed"] == m.config.seed and prov["dataset_hash"]
+    assert (path / "model.pt").stat().st_size < 20e6
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_shipped_checkpoint_files_are_package_data(name):
+    cls = get_method_class(name)
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"][cls.__module__]
+    base = Path(cls.checkpoint_dir).parent
+    for p in cls.shipped_checkpoint().rglob("*"):
+        if p.is_file() and "train_state" not in p.parts:
+            rel = p.relative_to(base).as_posix()
+            assert any(fnmatch.fnmatch(rel, g) for g in globs), f"{rel} would be left out of the wheel"
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_committed_test_rows_come_from_the_shipped_weights(name):
+    rows_file = RUNS / f"{name}__test__seed0.jsonl"
+    assert rows_file.exists(), f"no committed leaderboard run for {name}: h2g-bench run --method {name} --suite mini"
+    rows = [json.loads(line) for line in rows_file.read_text().splitlines() if line.strip()]
+    prov = json.loads((get_method_class(name).shipped_checkpoint() / "provenance.json").read_text())
+    assert {r["checkpoint_hash"] for r in rows} == {prov["checkpoint_hash"][: len(rows[0]["checkpoint_hash"])]}
+    assert {r["dataset_hash"] for r in rows} == {prov["dataset_hash"]}
+    oracle = {json.loads(line)["episode_id"] for line in (RUNS / "oracle__test__seed0.jsonl").read_text().splitlines()}
+    assert {r["episode_id"] for r in rows} == oracle and len(rows) == len(oracle)
+    # a plan that is not finite or raises would be a method_error row
+    assert not [r["episode_id"] for r in rows if r["status"] == "method_error"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", LEARNED)
+def test_shipped_checkpoint_plans_every_smoke_test_episode(smoke, name):
+    m = get_method_class(name).from_defaults()
+    for eid in smoke.episode_ids("test"):
+        p = m.plan(smoke.demo(eid), rng=np.random.default_rng(0), sampler="ddim", steps=10).validate()
+        R = p.poses[:, :3, :3]
+        assert np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-9), eid
