@@ -35,11 +35,11 @@ from h2g_bench.geometry import (
     kabsch,
     make_pose,
     matrix_to_axis_angle,
-    normalize,
     slerp,
     transform_points,
 )
 from h2g_bench.grasping import Grasp, sample_antipodal, table_feasible_grasps
+from h2g_bench.methods.common.hand import palm_normal
 from h2g_bench.methods.common.position import (
     CONTACT_MAP_TAU,
     contact_centres,
@@ -52,8 +52,6 @@ from h2g_bench.methods.common.position import (
 from h2g_bench.plan import GripperPlan, PlanError
 from h2g_bench.registry import BaseMethod, MethodConfig, register_method
 from h2g_bench.sdf import GridSDF
-
-PALM_IDX = (0, 1, 10)  # MANO order: wrist, index MCP, ring MCP (the palm plane)
 
 
 @dataclass
@@ -76,12 +74,6 @@ def induced_object_poses(hand_points: np.ndarray, pose_start: np.ndarray, grasp:
         M = kabsch(ref, hand_points[t, region])
         out.append(M @ pose_start)
     return np.stack(out)
-
-
-def palm_normal(kp: np.ndarray, toward: np.ndarray) -> np.ndarray:
-    a, b, c = kp[list(PALM_IDX)]
-    n = normalize(np.cross(b - a, c - a))
-    return n if np.dot(toward - a, n) >= 0 else -n
 
 
 def score_grasps(grasps: list[Grasp], T_world_obj: np.ndarray, obj_points: np.ndarray, cmap: np.ndarray,
