@@ -93,8 +93,20 @@ def cmd_data_show(a: argparse.Namespace) -> int:
 
 
 def cmd_data_import(a: argparse.Namespace) -> int:
-    raise CLIError("`h2g-bench data import` is not built yet (planned: a documented folder layout of real "
-                   "recordings → the episode format). Use `data generate` for now.")
+    from h2g_bench.data.importer import import_recordings
+    from h2g_bench.data.schema import DatasetError
+
+    try:
+        out = import_recordings(a.source, a.out, name=a.name, validate_physics=not a.no_physics, progress=not a.quiet,
+                                overwrite=a.overwrite)
+    except DatasetError as e:
+        raise CLIError(str(e)) from e
+    from h2g_bench.data.io import Dataset
+
+    ds = Dataset(out)
+    print(f"imported {len(ds.rows)} episodes → {out} (hash {ds.hash[:16]}; flagged by the oracle replay: "
+          f"{ds.meta['counts']['flagged']}); evaluate with `h2g-bench run --dataset {out} --split test ...`")
+    return 0
 
 
 # ----------------------------------------------------------------------------- methods / train
@@ -220,8 +232,16 @@ def build_parser() -> argparse.ArgumentParser:
     sh.add_argument("episode")
     suite_args(sh)
     sh.set_defaults(func=cmd_data_show)
-    im = dsub.add_parser("import", help="import real recordings (not built yet)")
-    im.add_argument("source")
+    im = dsub.add_parser("import", help="import real paired recordings into a dataset folder",
+                         description="Folder layout: see h2g_bench/data/importer.py (objects/<id>/mesh.obj + "
+                                     "object.json; episodes/<id>/meta.json, hand.npz, object.npz, umi.npz, "
+                                     "camera.json[, tracks.npz]).")
+    im.add_argument("source", help="the recordings folder")
+    im.add_argument("--out", required=True, help="the dataset folder to create")
+    im.add_argument("--name", help="dataset name (default: the source folder's name)")
+    im.add_argument("--no-physics", action="store_true", help="skip the oracle replay that flags unexecutable episodes")
+    im.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
+    im.add_argument("--quiet", action="store_true")
     im.set_defaults(func=cmd_data_import)
 
     m = sub.add_parser("methods", help="list installed transfer methods (built-in and plug-ins)")

@@ -44,9 +44,9 @@ def test_version_and_help(capsys):
         assert group in out
 
 
-def test_unbuilt_commands_say_so_and_fail(capsys):
-    assert main(["data", "import", "somewhere"]) == 2
-    assert "not built yet" in capsys.readouterr().err
+def test_commands_on_bad_input_say_why_and_fail(capsys, tmp_path):
+    assert main(["data", "import", str(tmp_path / "nowhere"), "--out", str(tmp_path / "ds")]) == 2
+    assert "no episode folders" in capsys.readouterr().err and not (tmp_path / "ds").exists()
     assert main(["train", "--method", "oracle"]) == 2
 
 

@@ -103,13 +103,23 @@ def test_leaderboard_regenerates_byte_for_byte(tmp_path):
         assert a[k].read_bytes() == b[k].read_bytes()
 
 
-def test_ray_executor_without_ray_says_how_to_install(smoke, tmp_path):
-    try:
-        import ray  # noqa: F401
-
-        pytest.skip("Ray is installed here; this checks the message shown when it is not")
-    except ImportError:
-        pass
+def test_ray_executor_without_ray_says_how_to_install(smoke, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed: `import ray` raises
     with pytest.raises(RuntimeError, match=r"pip install 'h2g-bench\[ray\]'"):
         run(_spec(smoke, "oracle"), episodes=smoke.episode_ids("test")[:1], out=tmp_path, executor="ray",
             progress=False)
+
+
+@pytest.mark.slow  # starting a local Ray instance and its workers takes a minute on 2 cores
+def test_ray_executor_gives_the_rows_of_the_local_pool(smoke, tmp_path):
+    ray = pytest.importorskip("ray")
+    eps = smoke.episode_ids("test")
+    try:
+        _, a = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path / "ray", workers=2, executor="ray",
+                   progress=False)
+    finally:
+        ray.shutdown()
+    _, b = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path / "local", workers=1, progress=False)
+    key = lambda r: r["episode_id"]  # noqa: E731
+    assert [comparable(r) for r in sorted(a, key=key)] == [comparable(r) for r in sorted(b, key=key)]
+    assert len(a) == len(eps)
