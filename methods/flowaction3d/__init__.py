@@ -29,15 +29,12 @@ import torch
 
 from h2g_bench.data.schema import Demo
 from h2g_bench.geometry import make_pose
-from h2g_bench.grasping import sample_antipodal, table_feasible_grasps
-from h2g_bench.learning.samples import manipulation_window
+from h2g_bench.methods.common.grasp_selection import grasp_near, planning_window, table_candidates
 from h2g_bench.methods.common.hand import pinch_point
 from h2g_bench.methods.common.position import finalize_plan
 from h2g_bench.methods.common.tracking import track_object_poses
-from h2g_bench.methods.mimicfunc import grasp_near
-from h2g_bench.plan import GripperPlan, PlanError
+from h2g_bench.plan import GripperPlan
 from h2g_bench.registry import BaseMethod, MethodConfig, register_method
-from h2g_bench.sdf import GridSDF
 from h2g_bench.sim.scene_constants import TABLE_TOP_Z
 
 
@@ -103,11 +100,7 @@ class FlowAction3DMethod(BaseMethod):
         from h2g_bench.sim.executor import choose_arm
 
         cfg: FlowAction3DConfig = self.config
-        if demo.mesh is None:
-            raise PlanError("3dflowaction needs the object mesh (grasp sampling)")
-        g0, g1 = manipulation_window(demo)
-        if g1 <= g0:
-            raise PlanError(f"manipulation window has {g1 - g0 + 1} frame(s)")
+        g0, g1 = planning_window(demo, "3dflowaction")
         obj = np.asarray(demo.object_points, dtype=float)
         O1 = np.asarray(demo.object_pose_start, dtype=float)
         T_t = track_object_poses(demo, np.arange(g0, g1 + 1))
@@ -116,10 +109,7 @@ class FlowAction3DMethod(BaseMethod):
         T_t = refine_with_flow(T_t, X, X_table, cfg)
         t = np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1]
 
-        cands = table_feasible_grasps(O1, sample_antipodal(demo.mesh, rng, sdf=GridSDF(demo.mesh),
-                                                           n_points=cfg.n_candidates // 8, n_approach=8))
-        if not cands:
-            raise PlanError("no antipodal grasp on the object clears the table")
+        cands = table_candidates(demo, O1, rng, cfg.n_candidates)
         hold = pinch_point(np.asarray(demo.hand_keypoints, dtype=float)[g0])
         order = np.argsort(-grasp_near(cands, O1, hold, None, cfg.grasp_sigma, 0.0, cfg.w_quality))[: cfg.top_k]
         best = None

@@ -28,14 +28,12 @@ import numpy as np
 
 from h2g_bench.data.schema import Demo
 from h2g_bench.geometry import invert_pose, make_pose, normalize, transform_points
-from h2g_bench.grasping import Grasp, sample_antipodal, table_feasible_grasps
-from h2g_bench.learning.samples import manipulation_window
+from h2g_bench.methods.common.grasp_selection import grasp_near, planning_window, table_candidates
 from h2g_bench.methods.common.hand import palm_normal, pinch_point
 from h2g_bench.methods.common.position import finalize_plan
 from h2g_bench.methods.common.tracking import track_object_poses
-from h2g_bench.plan import GripperPlan, PlanError
+from h2g_bench.plan import GripperPlan
 from h2g_bench.registry import BaseMethod, MethodConfig, register_method
-from h2g_bench.sdf import GridSDF
 
 
 @dataclass
@@ -58,20 +56,6 @@ def function_frame(p_func: np.ndarray, p_centre: np.ndarray, p_grasp: np.ndarray
     return make_pose(np.stack([x, np.cross(z, x), z], axis=1), p_func)
 
 
-def grasp_near(grasps: list[Grasp], T_world_obj: np.ndarray, target_world: np.ndarray, approach_hint: np.ndarray | None,
-               sigma: float, w_approach: float, w_quality: float) -> np.ndarray:
-    """Score of each grasp: −(contact-centre distance to ``target_world``)/σ + w·(approach · hint) + w_q·quality."""
-    scores = np.empty(len(grasps))
-    for i, g in enumerate(grasps):
-        W = T_world_obj @ g.T_obj_tcp
-        centre = transform_points(T_world_obj, g.contacts.mean(0, keepdims=True))[0]
-        s = -np.linalg.norm(centre - target_world) / sigma + w_quality * g.quality
-        if approach_hint is not None:
-            s += w_approach * float(np.dot(W[:3, 2], approach_hint))
-        scores[i] = s
-    return scores
-
-
 @register_method("mimicfunc")
 class MimicFuncMethod(BaseMethod):
     """MimicFunc: tracked function frame, grasp near the hand's contact, rigid transfer."""
@@ -80,11 +64,7 @@ class MimicFuncMethod(BaseMethod):
 
     def plan(self, demo: Demo, *, rng: np.random.Generator) -> GripperPlan:
         cfg: MimicFuncConfig = self.config
-        if demo.mesh is None:
-            raise PlanError("mimicfunc needs the object mesh (grasp sampling)")
-        g0, g1 = manipulation_window(demo)
-        if g1 <= g0:
-            raise PlanError(f"manipulation window has {g1 - g0 + 1} frame(s)")
+        g0, g1 = planning_window(demo, "mimicfunc")
         kp = np.asarray(demo.hand_keypoints, dtype=float)
         O1, ON = np.asarray(demo.object_pose_start, float), np.asarray(demo.object_pose_end, float)
         obj = np.asarray(demo.object_points, dtype=float)
@@ -100,10 +80,7 @@ class MimicFuncMethod(BaseMethod):
         O_t = track_object_poses(demo, np.arange(g0, g1 + 1), sel)
         F_t = O_t @ function_frame(p_func, p_centre, p_grasp)
 
-        cands = table_feasible_grasps(O1, sample_antipodal(demo.mesh, rng, sdf=GridSDF(demo.mesh),
-                                                           n_points=cfg.n_candidates // 8, n_approach=8))
-        if not cands:
-            raise PlanError("no antipodal grasp on the object clears the table")
+        cands = table_candidates(demo, O1, rng, cfg.n_candidates)
         target = transform_points(O1, p_grasp[None])[0]
         s = grasp_near(cands, O1, target, palm_normal(kp[g0], target), cfg.grasp_sigma, cfg.w_palm, cfg.w_quality)
         G = O1 @ cands[int(np.argmax(s))].T_obj_tcp
@@ -111,4 +88,4 @@ class MimicFuncMethod(BaseMethod):
         return finalize_plan(poses, np.asarray(demo.hand_timestamps, dtype=float)[g0 : g1 + 1], rng)
 
 
-__all__ = ["MimicFuncConfig", "MimicFuncMethod", "function_frame", "grasp_near"]
+__all__ = ["MimicFuncConfig", "MimicFuncMethod", "function_frame"]
