@@ -73,3 +73,16 @@ def test_shipped_checkpoint_plans_every_smoke_test_episode(smoke, name):
         p = m.plan(smoke.demo(eid), rng=np.random.default_rng(0), sampler="ddim", steps=10).validate()
         R = p.poses[:, :3, :3]
         assert np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-9), eid
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_every_preset_configures_and_the_small_ones_build(name):
+    cls = get_method_class(name)
+    for preset in ("tiny", "cpu", "paper"):
+        cfg = cls.make_config(preset)
+        assert cfg.preset == preset
+        if preset != "paper":  # the paper sizes are for a GPU; configuring them is the check here
+            m = cls(cfg)
+            assert sum(p.numel() for net in m.nets().values() for p in net.parameters()) > 0
+    with pytest.raises(ValueError, match="unknown"):
+        cls.make_config("cpu", no_such_field=1)
