@@ -38,6 +38,15 @@ def test_the_track_lift_recovers_a_rotation_from_clean_tracks(smoke):
     assert np.linalg.norm(est[:, :3, 3] - poses[:, :3, 3], axis=1).max() < 0.015  # depth: the weakest direction
 
 
+def test_a_long_steady_rotation_stays_a_proper_rotation(smoke):
+    ep = smoke.load(smoke.episode_ids("test")[0])
+    O1 = ep.object_pose_start
+    frames = np.arange(min(len(ep.hand_timestamps), 48))
+    poses = np.stack([make_pose(axis_angle_to_matrix([0.0, 0.0, 0.08 * i]) @ O1[:3, :3], O1[:3, 3]) for i in frames])
+    est = track_object_poses(_with_perfect_tracks(ep, poses, frames), frames)
+    assert all(is_rotation(T[:3, :3], tol=1e-9) for T in est)
+
+
 def test_a_lost_track_keeps_the_previous_pose(smoke):
     ep = smoke.load(smoke.episode_ids("test")[0])
     ep.arrays["track_visibility"] = np.zeros_like(ep.arrays["track_visibility"])

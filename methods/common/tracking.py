@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from h2g_bench.geometry import axis_angle_to_matrix, make_pose, transform_points
+from h2g_bench.geometry import axis_angle_to_matrix, make_pose, project_to_so3, transform_points
 from h2g_bench.sim.cameras import project
 
 MIN_VISIBLE = 4  # tracks needed to update a pose (6 unknowns, 2 equations per track)
@@ -54,7 +54,9 @@ def track_object_poses(demo, frames: np.ndarray, tracks: np.ndarray | None = Non
                 return np.concatenate([(pix - obs).ravel(), w * x])
 
             x = least_squares(residual, np.zeros(6), loss="soft_l1", f_scale=huber_px, max_nfev=60).x
-            Tn = make_pose(axis_angle_to_matrix(x[:3]) @ T0[:3, :3], T0[:3, 3] + x[3:])
+            # re-orthonormalised: the constant-velocity product R_n R_{n-1}ᵀ R_n would otherwise
+            # amplify rounding error geometrically over a long sequence
+            Tn = make_pose(project_to_so3(axis_angle_to_matrix(x[:3]) @ T0[:3, :3]), T0[:3, 3] + x[3:])
             vel_R, vel_t = Tn[:3, :3] @ T[:3, :3].T, Tn[:3, 3] - T[:3, 3]
             T = Tn
         out[n] = T
