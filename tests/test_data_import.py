@@ -37,7 +37,8 @@ def test_import_round_trips_what_was_recorded_and_derives_the_rest(smoke, record
             np.testing.assert_allclose(got.arrays[k], orig.arrays[k], atol=1e-6, err_msg=k)
         np.testing.assert_allclose(got.arrays["hand_points"], orig.arrays["hand_points"].astype(np.float32), atol=1e-3)
         if i > 0:  # given in meta.json
-            for k in ("hand_grasp_index", "hand_release_index", "grasp_index", "release_index"):
+            for k in ("hand_grasp_index", "hand_release_index", "grasp_index", "release_index", "grasp_type",
+                      "hand_scale"):
                 assert got.attrs[k] == orig.attrs[k], k
         else:  # derived: the hand's contact window (contact starts while the fingers close, a few frames
             # before the annotated grasp) and the gripper's closed window
@@ -45,6 +46,8 @@ def test_import_round_trips_what_was_recorded_and_derives_the_rest(smoke, record
             assert abs(got.attrs["hand_release_index"] - orig.attrs["hand_release_index"]) <= 4
             assert (got.attrs["grasp_index"], got.attrs["release_index"]) == (orig.attrs["grasp_index"],
                                                                             orig.attrs["release_index"])
+            assert abs(got.attrs["hand_scale"] / orig.attrs["hand_scale"] - 1) < 0.2  # from the keypoints' bones
+            assert got.attrs["grasp_type"] == "unknown"
         assert 0.0 <= got.attrs["pair_similarity"] <= 1.0
         cm = got.arrays["contact_map_start"]
         assert cm.max() > 0.5 and cm.min() >= 0.0  # the hand touches the object at the grasp frame

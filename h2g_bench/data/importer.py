@@ -272,7 +272,9 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
         tracks, vis = track_points(pts, obj["normals"], ids, O_t, H, K, T_wc, rng)
 
     grasp_type = str(meta.get("grasp_type", "unknown"))
-    hand_length = float(np.linalg.norm(kp[:, 18] - kp[:, 0], axis=1).mean()) / 0.85  # wrist → middle tip ≈ 0.85 L
+    # hand length ≈ the wrist → middle fingertip bone chain (unchanged by finger curl), median over frames
+    chain = (0, 4, 5, 6, 18)  # wrist, middle MCP, PIP, DIP, tip
+    hand_length = float(np.median(sum(np.linalg.norm(kp[:, b] - kp[:, a], axis=1) for a, b in zip(chain, chain[1:]))))
     arrays = {
         "object_points": pts.astype(np.float32), "object_normals": obj["normals"].astype(np.float32),
         "object_pose_start": O1, "object_pose_end": ON,
@@ -376,11 +378,11 @@ def write_recording(ep: Episode, mesh_path: str | Path, root: str | Path, split:
     (odir / "object.json").write_text(json.dumps({"category": ep.attrs["category"], "family": ep.extra.get("family", "")}))
     d = root / "episodes" / ep.id
     d.mkdir(parents=True, exist_ok=True)
-    meta = {k: ep.attrs[k] for k in ("object_id", "demonstrator", "demonstrator_id", "viewpoint", "hand_side",
-                                     "grasp_type", "hand_scale")}
+    meta = {k: ep.attrs[k] for k in ("object_id", "demonstrator", "demonstrator_id", "viewpoint", "hand_side")}
     meta["split"] = split
-    if with_indices:
-        meta.update({k: ep.attrs[k] for k in ("hand_grasp_index", "hand_release_index", "grasp_index", "release_index")})
+    if with_indices:  # and the other optional annotations
+        meta.update({k: ep.attrs[k] for k in ("hand_grasp_index", "hand_release_index", "grasp_index", "release_index",
+                                              "grasp_type", "hand_scale")})
     (d / "meta.json").write_text(json.dumps(meta, indent=1))
     a = ep.arrays
     np.savez(d / "hand.npz", timestamps=a["hand_timestamps"], vertices=a["hand_points"].astype(np.float32),
