@@ -19,7 +19,8 @@ from h2g_bench.registry import available_methods, get_method_class
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "leaderboard" / "runs" / "mini"
-LEARNED = [n for n in available_methods() if getattr(get_method_class(n), "learned", False)]
+LEARNED = [n for n in available_methods() if getattr(get_method_class(n), "learned", False)
+           and get_method_class(n).__module__.startswith("h2g_bench.methods.")]  # built-in ones, not plug-ins
 
 
 def test_the_learned_methods_are_the_papers():
