@@ -114,6 +114,16 @@ class Demonstrator:
     side: str = "right"
 
 
+def sample_surface(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` evenly spread surface points (float64) and their face normals; even sampling can return
+    fewer, so the rest is topped up uniformly. Shared by generated and imported objects."""
+    pts, face = trimesh.sample.sample_surface_even(mesh, n, seed=int(rng.integers(2**31)))
+    if len(pts) < n:
+        extra, f2 = trimesh.sample.sample_surface(mesh, n - len(pts), seed=int(rng.integers(2**31)))
+        pts, face = np.concatenate([pts, extra]), np.concatenate([face, f2])
+    return pts.astype(np.float64), mesh.face_normals[face]
+
+
 @dataclass
 class ObjectAsset:
     """An object with everything the generator needs precomputed once."""
@@ -134,17 +144,13 @@ class ObjectAsset:
               n_points: int = 1024) -> ObjectAsset:
         rng = np.random.default_rng(seed)
         sdf = GridSDF(mesh)
-        pts, face = trimesh.sample.sample_surface_even(mesh, n_points, seed=int(rng.integers(2**31)))
-        if len(pts) < n_points:  # even sampling can return fewer; top up uniformly
-            extra, f2 = trimesh.sample.sample_surface(mesh, n_points - len(pts), seed=int(rng.integers(2**31)))
-            pts, face = np.concatenate([pts, extra]), np.concatenate([face, f2])
-        normals = mesh.face_normals[face]
+        pts, normals = sample_surface(mesh, n_points, rng)
         transforms, probs = trimesh.poses.compute_stable_poses(mesh, n_samples=1, threshold=0.0)
         keep = [i for i in range(len(probs)) if probs[i] >= 0.05][:4] or list(range(min(1, len(probs))))
         stable = [transforms[i][:3, :3] for i in keep] or [np.eye(3)]
         p = np.asarray([probs[i] for i in keep] or [1.0], float)
         grasps = sample_antipodal(mesh, rng, sdf=sdf, n_points=160, n_approach=16)
-        return cls(object_id, category, family, mesh, sdf, pts.astype(np.float64), normals, stable,
+        return cls(object_id, category, family, mesh, sdf, pts, normals, stable,
                    p / p.sum(), grasps)
 
     def resting_pose(self, k: int, yaw: float, xy: tuple[float, float]) -> np.ndarray:

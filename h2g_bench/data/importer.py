@@ -55,7 +55,7 @@ from h2g_bench.data.schema import (
     Episode,
     validate_episode,
 )
-from h2g_bench.geometry import is_pose, make_pose, normalize, transform_points
+from h2g_bench.geometry import geodesic_angle, is_pose, make_pose, normalize, transform_points
 
 META_REQUIRED = {"object_id": str, "split": str, "demonstrator": str, "demonstrator_id": str, "viewpoint": str,
                  "hand_side": str}
@@ -161,17 +161,11 @@ def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, 
     meta = _json(meta_path)
     if meta.get("category") not in CATEGORIES:
         raise DatasetError(meta_path, "category", f"{meta.get('category')!r} not in {CATEGORIES}")
-    from h2g_bench.data.generator import derive_seed
+    from h2g_bench.data.generator import derive_seed, sample_surface
 
-    rng = np.random.default_rng(derive_seed("import", object_id))
-    import trimesh
-
-    pts, face = trimesh.sample.sample_surface_even(mesh, N_OBJECT_POINTS, seed=int(rng.integers(2**31)))
-    if len(pts) < N_OBJECT_POINTS:
-        extra, f2 = trimesh.sample.sample_surface(mesh, N_OBJECT_POINTS - len(pts), seed=int(rng.integers(2**31)))
-        pts, face = np.concatenate([pts, extra]), np.concatenate([face, f2])
+    pts, normals = sample_surface(mesh, N_OBJECT_POINTS, np.random.default_rng(derive_seed("import", object_id)))
     cache[object_id] = {"mesh": mesh, "mesh_path": meshes[0], "category": meta["category"],
-                        "family": str(meta.get("family", "")), "points": pts, "normals": mesh.face_normals[face]}
+                        "family": str(meta.get("family", "")), "points": pts, "normals": normals}
     return cache[object_id]
 
 
@@ -298,8 +292,6 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
         "viewpoint": meta["viewpoint"], "hand_grasp_index": g0, "hand_release_index": g1,
         "grasp_index": a, "release_index": b, "grasp_type": grasp_type, "pair_similarity": float(sim),
     }
-    from h2g_bench.geometry import geodesic_angle
-
     rot = float(np.degrees(geodesic_angle(O1[:3, :3], ON[:3, :3])))
     ep = Episode(arrays=arrays, truth=truth, attrs=attrs,
                  extra={"imported_from": str(folder), "rotation_deg": rot, "family": obj["family"], "motion": "recorded"})
