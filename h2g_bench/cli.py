@@ -146,7 +146,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     from h2g_bench.data.suites import ensure_suite
     from h2g_bench.leaderboard import summary_table
     from h2g_bench.registry import get_method_class, make_method, stale_warning
-    from h2g_bench.runner import RunExistsError, RunSpec, run
+    from h2g_bench.runner import RunExistsError, RunSpec, checkpoint_hash_of, run
 
     get_method_class(a.method)  # fail fast on an unknown name, before generating data
     root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, workers=a.workers)
@@ -159,7 +159,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     if kwargs and not a.label:
         raise CLIError("--set changes the method's results: give the run a --label (e.g. cosmoh2g-ddim50)")
     method = make_method(a.method, a.checkpoint, **kwargs)  # fail fast on a missing or mismatched checkpoint
-    stale = stale_warning(method, ds.hash)
+    stale = stale_warning(method, ds)
     if stale:
         print(f"h2g-bench: warning: {stale}", file=sys.stderr)
     episodes = ds.episode_ids(a.split, include_flagged=False)
@@ -169,7 +169,8 @@ def cmd_run(a: argparse.Namespace) -> int:
                    dataset_root=str(root), timeout_s=a.timeout, method_kwargs=kwargs, label=a.label or "")
     try:
         path, rows = run(spec, episodes=episodes, out=Path(a.out), workers=a.workers, executor=a.executor,
-                         resume=a.resume, overwrite=a.overwrite, progress=not a.quiet)
+                         resume=a.resume, overwrite=a.overwrite, progress=not a.quiet,
+                         checkpoint_hash=checkpoint_hash_of(method))
     except RunExistsError as e:
         raise CLIError(str(e)) from e
     print(f"\n{spec.name} on {a.suite}/{a.split} (seed {a.seed}) → {path}")

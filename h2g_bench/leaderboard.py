@@ -1,7 +1,9 @@
 """Aggregate result rows into the leaderboard CSV and the paper's Tables 2–8 (Markdown + LaTeX).
 
 Every number carries a 95% interval: Wilson for SR, a seeded percentile bootstrap for the means
-(GOA, TS, TOPA), so the files regenerate byte for byte from the same rows. Our measured numbers
+(GOA, TS, TOPA), so the files regenerate byte for byte from the same rows. Each CSV row names the
+episodes it scored (``episodes_hash``: ids and file contents), so rows are comparable exactly when
+that value agrees. Our measured numbers
 stand beside the paper's (``resources/paper_tables.csv``, transcribed from the paper); the
 real-robot columns of Table 2 are the paper's only and are marked as not measured.
 
@@ -21,12 +23,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from h2g_bench.data.io import atomic_write_bytes, atomic_write_text
+from h2g_bench.data.io import atomic_write_bytes, atomic_write_text, split_hash
 from h2g_bench.metrics import bootstrap_mean, wilson_interval
 
 CSV_COLUMNS = ["method", "suite", "split", "group", "n", "n_ok", "n_failed", "SR_pct", "SR_low", "SR_high",
                "GOA_deg", "GOA_low", "GOA_high", "GOA_n", "TS", "TS_low", "TS_high", "TOPA_deg", "TOPA_low",
-               "TOPA_high", "plan_s_mean", "total_s_mean", "statuses"]
+               "TOPA_high", "plan_s_mean", "total_s_mean", "statuses", "episodes_hash"]
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,16 @@ def summarize(g: pd.DataFrame) -> dict[str, Any]:
         "plan_s_mean": r(pd.to_numeric(g.get("plan_s"), errors="coerce").mean(), 3) if "plan_s" in g else float("nan"),
         "total_s_mean": r(pd.to_numeric(g.get("total_s"), errors="coerce").mean(), 3) if "total_s" in g else float("nan"),
         "statuses": ";".join(f"{k}={v}" for k, v in statuses.items()),
+        "episodes_hash": _episodes_hash(g),
     }
+
+
+def _episodes_hash(g: pd.DataFrame) -> str:
+    """Which episodes (ids and file contents) a row of the leaderboard scored: two rows with the same
+    value were measured on identical data. Empty for rows that predate episode hashes."""
+    if "episode_sha256" not in g or g["episode_sha256"].isna().any():
+        return ""
+    return split_hash(zip(g["episode_id"], g["episode_sha256"], strict=True))[:16]
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:

@@ -96,12 +96,25 @@ class CheckpointError(ValueError):
     """A checkpoint folder is missing, incomplete or does not match the current model code."""
 
 
-def stale_warning(method: Any, dataset_hash: str) -> str | None:
-    """A message when a learned method's checkpoint was trained on another version of the dataset."""
-    trained_on = (getattr(method, "provenance", None) or {}).get("dataset_hash")
-    if trained_on and dataset_hash and trained_on != dataset_hash:
+def stale_warning(method: Any, dataset: Any) -> str | None:
+    """A message when a learned method's checkpoint was trained on other data than ``dataset`` holds.
+
+    Compared is the training split itself (``split_hash`` in the provenance), so a dataset whose
+    evaluation splits grew is not mistaken for new training data; checkpoints without it fall back to
+    the whole dataset's hash.
+    """
+    prov = getattr(method, "provenance", None) or {}
+    if prov.get("split_hash") and prov.get("split"):
+        here = dataset.split_hash(prov["split"]) if prov["split"] in dataset.splits() else ""
+        if here != prov["split_hash"]:
+            return (f"the '{method.name}' checkpoint was trained on a '{prov['split']}' split with hash "
+                    f"{prov['split_hash'][:12]}…, this dataset's is {(here or 'missing')[:12]}…: the checkpoint is "
+                    f"stale; retrain with `h2g-bench train --method {method.name}`")
+        return None
+    trained_on = prov.get("dataset_hash")
+    if trained_on and dataset.hash and trained_on != dataset.hash:
         return (f"the '{method.name}' checkpoint was trained on dataset {trained_on[:12]}…, this dataset is "
-                f"{dataset_hash[:12]}…: the checkpoint is stale; retrain with `h2g-bench train --method {method.name}`")
+                f"{dataset.hash[:12]}…: the checkpoint is stale; retrain with `h2g-bench train --method {method.name}`")
     return None
 
 

@@ -141,7 +141,8 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
         "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
         "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
         "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
-        "dataset_hash": ds.hash, "git_commit": git_commit(), **{f"version_{k}": v for k, v in versions().items()},
+        "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"], "git_commit": git_commit(),
+        **{f"version_{k}": v for k, v in versions().items()},
     }
     t0 = time.perf_counter()
     status, error, metrics, arm = "ok", "", None, ""
@@ -254,7 +255,11 @@ class RunExistsError(RuntimeError):
 
 def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, executor: str = "local",
         resume: bool = False, overwrite: bool = False, progress: bool = True,
-        on_row: Callable[[dict[str, Any]], None] | None = None) -> tuple[Path, list[dict[str, Any]]]:
+        on_row: Callable[[dict[str, Any]], None] | None = None,
+        checkpoint_hash: str | None = None) -> tuple[Path, list[dict[str, Any]]]:
+    """Run ``episodes``; with ``resume``, rows already there count as done when they are still valid:
+    same episode content (``episode_sha256`` against the manifest) and, when ``checkpoint_hash`` is
+    given, the same weights."""
     from tqdm import tqdm
 
     path = run_file(out, spec)
@@ -268,8 +273,17 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
         existing = []
     if resume and path.exists():
         raw_lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
-        if len(raw_lines) != len(existing):
-            _repair(path, existing)
+        keep, stale = _still_valid(existing, spec, checkpoint_hash)
+        if stale:
+            # rows of changed episodes or of other weights are set aside (never deleted) and recomputed
+            with open(path.with_suffix(".stale.jsonl"), "a") as f:
+                f.writelines(json.dumps(r, sort_keys=True) + "\n" for r in stale)
+            if progress:
+                print(f"[h2g-bench] {len(stale)} rows of {path.name} were computed on other episode contents or "
+                      f"another checkpoint: set aside in {path.with_suffix('.stale.jsonl').name}, recomputing")
+        if len(raw_lines) != len(existing) or stale:
+            _repair(path, keep)
+        existing = keep
     done = {(r["episode_id"]) for r in existing}
     todo = [e for e in episodes if e not in done]
     rows = list(existing)
@@ -302,6 +316,27 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
                 take(row)
     bar.close()
     return path, rows
+
+
+def _still_valid(rows: list[dict[str, Any]], spec: RunSpec,
+                 checkpoint_hash: str | None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Split rows into (still valid for the dataset and weights at hand, stale)."""
+    from h2g_bench.data.io import Dataset
+
+    ds = Dataset(spec.dataset_root)
+    keep, stale = [], []
+    for r in rows:
+        eid = r.get("episode_id")
+        if eid not in ds.rows:
+            ok = False
+        elif "episode_sha256" in r:
+            ok = r["episode_sha256"] == ds.rows[eid]["sha256"]
+        else:  # rows from before episode hashes were recorded: valid on the very same dataset only
+            ok = bool(ds.hash) and r.get("dataset_hash") == ds.hash
+        if checkpoint_hash is not None and r.get("checkpoint_hash") != checkpoint_hash:
+            ok = False
+        (keep if ok else stale).append(r)
+    return keep, stale
 
 
 def comparable(row: dict[str, Any]) -> dict[str, Any]:

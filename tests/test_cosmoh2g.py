@@ -108,7 +108,32 @@ def test_train_writes_a_checkpoint_with_provenance_and_loads_strictly(tiny_check
         assert (tiny_checkpoint / f).exists(), f
     m = make_method("cosmoh2g", tiny_checkpoint)
     assert m.checkpoint_hash() == prov["checkpoint_hash"]
-    assert stale_warning(m, smoke.hash) is None and "stale" in stale_warning(m, "0" * 64)
+    assert prov["split"] == "train" and prov["split_hash"] == smoke.split_hash("train")
+    assert stale_warning(m, smoke) is None
+
+
+class _Hashes:
+    """A dataset as stale_warning sees it: its splits' hashes and its whole-content hash."""
+
+    def __init__(self, hashes: dict[str, str], whole: str = "0" * 64):
+        self.hashes, self.hash = hashes, whole
+
+    def splits(self):
+        return sorted(self.hashes)
+
+    def split_hash(self, split):
+        return self.hashes[split]
+
+
+def test_a_checkpoint_is_stale_only_when_its_training_split_changed(tiny_checkpoint, smoke):
+    m = make_method("cosmoh2g", tiny_checkpoint)
+    same_train = {s: smoke.split_hash(s) for s in smoke.splits()} | {"test": "1" * 64}  # eval cases added
+    assert stale_warning(m, _Hashes(same_train)) is None
+    assert "stale" in stale_warning(m, _Hashes(same_train | {"train": "2" * 64}))
+    assert "stale" in stale_warning(m, _Hashes({"test": "1" * 64}))  # no training split at all
+    m.provenance = {k: v for k, v in m.provenance.items() if k != "split_hash"}  # an older checkpoint
+    assert stale_warning(m, _Hashes(same_train, whole=smoke.hash)) is None
+    assert "stale" in stale_warning(m, _Hashes(same_train))
 
 
 def test_checkpoint_that_does_not_match_the_code_is_an_error(tiny_checkpoint, tmp_path):

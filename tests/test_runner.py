@@ -68,6 +68,24 @@ def test_killed_run_resumes_to_the_same_rows(smoke, tmp_path):
     assert len(read_rows(part_file)) == len(eps)  # nothing duplicated, torn line gone
 
 
+def test_resume_recomputes_rows_of_changed_episodes_or_other_weights(smoke, tmp_path):
+    eps = smoke.episode_ids("test")[:3]
+    spec = _spec(smoke, "oracle")
+    path, full = run(spec, episodes=eps, out=tmp_path, progress=False)
+    assert [r["episode_sha256"] for r in full] == [smoke.rows[r["episode_id"]]["sha256"] for r in full]
+    rows = read_rows(path)
+    rows[0]["episode_sha256"] = "0" * 64  # scored on an earlier version of that episode
+    rows[1]["checkpoint_hash"] = "deadbeef"  # scored by other weights
+    rows[1]["success"] = rows[0]["success"] = "from before"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    _, resumed = run(spec, episodes=eps, out=tmp_path, resume=True, progress=False, checkpoint_hash="")
+    key = lambda r: r["episode_id"]  # noqa: E731
+    assert [comparable(r) for r in sorted(resumed, key=key)] == [comparable(r) for r in sorted(full, key=key)]
+    assert len(read_rows(path)) == 3
+    set_aside = read_rows(path.with_suffix(".stale.jsonl"))  # kept, not deleted
+    assert sorted(r["episode_id"] for r in set_aside) == sorted(r["episode_id"] for r in rows[:2])
+
+
 def _fixed_rows():
     rows = []
     for i in range(10):

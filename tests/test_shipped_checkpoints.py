@@ -37,7 +37,7 @@ def test_shipped_checkpoint_loads_strictly_and_says_where_it_came_from(name):
     m = cls.from_defaults()  # strict load against the current model code
     assert m.checkpoint_hash() == prov["checkpoint_hash"]
     assert prov["suite"] == "mini" and prov["command"].startswith(f"h2g-bench train --method {name} ")
-    assert prov["seed"] == m.config.seed and prov["dataset_hash"]
+    assert prov["seed"] == m.config.seed and prov["split"] == "train" and len(prov["split_hash"]) == 64
     assert (path / "model.pt").stat().st_size < 20e6
 
 
@@ -59,9 +59,11 @@ def test_committed_test_rows_come_from_the_shipped_weights(name):
     rows = [json.loads(line) for line in rows_file.read_text().splitlines() if line.strip()]
     prov = json.loads((get_method_class(name).shipped_checkpoint() / "provenance.json").read_text())
     assert {r["checkpoint_hash"] for r in rows} == {prov["checkpoint_hash"][: len(rows[0]["checkpoint_hash"])]}
-    assert {r["dataset_hash"] for r in rows} == {prov["dataset_hash"]}
-    oracle = {json.loads(line)["episode_id"] for line in (RUNS / "oracle__test__seed0.jsonl").read_text().splitlines()}
-    assert {r["episode_id"] for r in rows} == oracle and len(rows) == len(oracle)
+    # scored on exactly the episodes (ids and file contents) the oracle's rows were scored on
+    oracle = [json.loads(line) for line in (RUNS / "oracle__test__seed0.jsonl").read_text().splitlines()]
+    assert {(r["episode_id"], r["episode_sha256"]) for r in rows} == {(r["episode_id"], r["episode_sha256"])
+                                                                    for r in oracle}
+    assert len(rows) == len(oracle)
     # a plan that is not finite or raises would be a method_error row
     assert not [r["episode_id"] for r in rows if r["status"] == "method_error"]
 

@@ -24,7 +24,7 @@ import json
 import os
 import tempfile
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -161,6 +161,20 @@ def dataset_hash(root: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def split_hash(entries: Iterable[tuple[str, str]]) -> str:
+    """sha256 over sorted ``episode_id:episode_sha256`` lines: the identity of a set of episodes.
+
+    Computable from a dataset's manifest and equally from run rows (which carry both fields), so a
+    checkpoint records the split it was trained on, and a run's rows say which episodes they scored,
+    independently of other splits (adding evaluation cases does not make a checkpoint stale). An
+    episode file holds the object's sampled surface, so a changed mesh changes its hash too.
+    """
+    h = hashlib.sha256()
+    for eid, sha in sorted(entries):
+        h.update(f"{eid}:{sha}\n".encode())
+    return h.hexdigest()
+
+
 class Dataset:
     """A read-only view of one dataset folder with validated access to episodes and meshes."""
 
@@ -203,6 +217,10 @@ class Dataset:
 
     def splits(self) -> list[str]:
         return sorted({r["split"] for r in self.rows.values()})
+
+    def split_hash(self, split: str) -> str:
+        """:func:`split_hash` of one split (all its episodes, flagged ones included)."""
+        return split_hash((i, r["sha256"]) for i, r in self.rows.items() if r["split"] == split)
 
     def episode_ids(self, split: str | None = None, include_flagged: bool = True) -> list[str]:
         ids = [

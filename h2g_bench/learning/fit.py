@@ -71,6 +71,7 @@ def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset
         "command": "h2g-bench " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "h2g-bench"
         else " ".join(shlex.quote(a) for a in sys.argv),
         "seed": cfg.seed, "suite": suite, "dataset": ds.name, "dataset_hash": ds.hash, "split": split,
+        "split_hash": ds.split_hash(split),
         "episodes": len(episodes), "h2g_bench": __version__, "git_commit": git_commit(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
