@@ -100,3 +100,35 @@ def test_oracle_succeeds_on_every_evaluation_episode_of_smoke(smoke):
             assert smoke.rows[eid]["flagged"] == "0"
             rec = smoke.load(eid).extra["oracle_replay"]
             assert rec["valid"] and rec["success"]
+
+
+def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, monkeypatch):
+    """Evaluation splits have fixed sizes: a case still empty after the standard budget is recorded
+    again (later attempt numbers) on the object already chosen; a training slot is simply left out."""
+    import h2g_bench.data.suites as suites
+    from h2g_bench.data.suites import EpisodeSlot, ObjectUnit, _run_unit
+
+    template = _one_episode(3)
+    cfg = GeneratorConfig(max_attempts_per_episode=2, eval_extra_attempts=3)
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    ev, tr = EpisodeSlot("test", demo, "exo_topdown", True), EpisodeSlot("train", demo, "exo_topdown", False)
+    unit = ObjectUnit("test-000", "necessities", 11, (ev, ev, ev, ev, ev, tr))
+    # slots 0–3 succeed at once, slot 4 (evaluation) only on its 4th take, slot 5 (training) never
+    good = {derive_seed(unit.seed, 0, i, 0) for i in range(4)} | {derive_seed(unit.seed, 0, 4, 3)}
+    seen = []
+
+    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_):
+        seen.append(seed)
+        if seed not in good:
+            raise Rejected("no reachable flip motion")
+        return template
+
+    monkeypatch.setattr(suites, "generate_episode", fake_generate)
+    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh: {"valid": True, "success": True})
+    rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
+    assert [r["episode_id"] for r in rec["rows"]] == [f"test-000-{i:02d}" for i in range(5)]
+    assert [r["attempt"] for r in rec["rows"]] == [0, 0, 0, 0, 3]
+    assert "object replaced" not in rec["rejected"]
+    # the training slot got the standard 2 takes only; slot 4 stopped at its first success
+    assert sum(s == derive_seed(unit.seed, 0, 5, a) for s in seen for a in range(5)) == 2
+    assert rec["rejected"]["no reachable flip motion"] == len(seen) - 5

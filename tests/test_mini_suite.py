@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from h2g_bench.data.io import Dataset
-from h2g_bench.data.schema import FORMAT_VERSION
+from h2g_bench.data.suites import suite_root
 
 
 def _mini_root() -> Path:
     env = os.environ.get("H2G_BENCH_MINI_DATASET")
     if env:
         return Path(env)
-    return Path.home() / ".cache" / "h2g-bench" / "datasets" / f"h2g-synth-mini-v{FORMAT_VERSION}-seed0"
+    return suite_root("mini")
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +67,35 @@ def test_shipped_cosmoh2g_plans_every_test_episode_of_mini(mini):
         if not (np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(p.poses[:, :3, :3]), 1.0, atol=1e-9)):
             bad.append(eid)
     assert not bad, bad
+
+
+def test_mini_evaluation_splits_have_the_papers_sizes(mini):
+    """186 test cases over 40 objects, 36 hand-scale cases by 10 demonstrators, 20 per viewpoint."""
+    rows = list(mini.rows.values())
+    count = {s: sum(r["split"] == s for r in rows) for s in ("test", "hand-scale", "viewpoint")}
+    assert count == {"test": 186, "hand-scale": 36, "viewpoint": 80}
+    assert len({r["demonstrator_id"] for r in rows if r["split"] == "hand-scale"}) == 10
+    per_vp = {}
+    for r in rows:
+        if r["split"] == "viewpoint":
+            per_vp[r["viewpoint"]] = per_vp.get(r["viewpoint"], 0) + 1
+    assert sorted(per_vp.values()) == [20, 20, 20, 20]
+
+
+def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
+    """What leaderboard/ and the shipped weights claim about the data, checked against the data."""
+    import json
+
+    from h2g_bench.registry import available_methods, get_method_class
+
+    runs = Path(__file__).resolve().parent.parent / "leaderboard" / "runs" / "mini"
+    for f in sorted(runs.glob("*__seed0.jsonl")):
+        split = f.name.split("__")[1]
+        rows = [json.loads(line) for line in f.read_text().splitlines() if line.strip()]
+        expected = {(e, mini.rows[e]["sha256"]) for e in mini.episode_ids(split, include_flagged=False)}
+        assert {(r["episode_id"], r["episode_sha256"]) for r in rows} == expected, f.name
+    for name in available_methods():
+        cls = get_method_class(name)
+        if getattr(cls, "learned", False) and cls.__module__.startswith("h2g_bench.methods."):
+            prov = json.loads((cls.shipped_checkpoint() / "provenance.json").read_text())
+            assert prov["split_hash"] == mini.split_hash(prov["split"]), name

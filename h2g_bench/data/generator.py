@@ -97,6 +97,8 @@ class GeneratorConfig:
     workspace_y: tuple[float, float] = (-0.26, 0.26)
     motion_mix: dict[str, float] = field(default_factory=lambda: {"flip": 0.40, "in_plane": 0.45, "transfer": 0.15})
     max_attempts_per_episode: int = 6
+    # further takes for an evaluation case still empty after the standard budget (its object is kept)
+    eval_extra_attempts: int = 24
     task_tries: int = 4  # start poses tried per attempt
     max_centre_offset: float = 0.012  # m between the hand's contact centre and the UMI TCP
 

@@ -34,9 +34,12 @@ def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
                          "share_over_90": float(np.mean(rot > 90))} if len(rot) else {},
         "grasp_types": dict(sorted(grasp.items())),
         "rejections": ds.meta.get("rejections", {}),
+        "planned": _planned(ds),
     }
     lines = [f"dataset {ds.name} ({ds.root})", f"  episodes {len(rows)}, objects {n_obj}, splits {splits}",
              f"  flagged (oracle replay failed, training only): {stats['flagged']}",
+             *([("  slots filled (episodes / planned): " + ", ".join(
+                 f"{k} {splits.get(k, 0)}/{v}" for k, v in stats["planned"].items()))] if stats["planned"] else []),
              "  categories (ours vs paper, % of objects): " + ", ".join(
                  f"{c} {stats['category_pct'][c]:.1f}/{stats['category_pct_paper'][c]:.1f}" for c in cat)]
     if len(sim):
@@ -49,6 +52,20 @@ def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
         lines.append("  rotation histogram: " + " ".join(f"{int(e)}-{int(e) + 20}:{h}" for e, h in zip(edges[:-1], hist)))
     lines.append(f"  grasp types: {stats['grasp_types']}")
     return "\n".join(lines), stats
+
+
+def _planned(ds: Dataset) -> dict[str, int]:
+    """Planned cases per split for a generated suite (empty for imported data)."""
+    from h2g_bench.data.suites import SUITES, plan_units
+
+    suite, seed = ds.meta.get("suite"), (ds.meta.get("generator") or {}).get("seed")
+    if suite not in SUITES or seed is None:
+        return {}
+    planned: dict[str, int] = {}
+    for u in plan_units(SUITES[suite], int(seed)):
+        for slot in u.slots:
+            planned[slot.split] = planned.get(slot.split, 0) + 1
+    return dict(sorted(planned.items()))
 
 
 def write_stats_png(ds: Dataset, path: Path) -> None:

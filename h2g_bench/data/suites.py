@@ -49,6 +49,10 @@ from h2g_bench.data.objects import CATEGORY_SHARES, category_counts, make_object
 from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
 from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
 
+# Bumped whenever the generator's output for a seed changes, so a dataset cached by an older generator
+# is never taken for the current one (it is part of the cache folder name and of dataset.json).
+# 2: empty evaluation slots get further takes on their object (the splits now hold 186 / 36 / 80).
+GENERATOR_REVISION = 2
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
 TEST_OBJECTS = 40
@@ -179,6 +183,41 @@ def oracle_replay(ep, mesh) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- build
+def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, asset: ObjectAsset, mesh,
+               family: str, root: Path, cfg: GeneratorConfig, attempts: range,
+               rejected: dict[str, int]) -> dict[str, Any] | None:
+    """Try the given attempt numbers for one slot; the manifest row of the first take that is kept.
+
+    Attempt ``a`` of a slot always draws from the same seed, so extending the range only adds takes.
+    """
+    ep_id = f"{unit.object_id}-{s_idx:02d}"
+    for attempt in attempts:
+        seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
+        try:
+            ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg)
+        except Rejected as e:
+            key = str(e).split(" (")[0][:60]
+            rejected[key] = rejected.get(key, 0) + 1
+            continue
+        replay = oracle_replay(ep, mesh)
+        ep.extra["oracle_replay"] = replay
+        if slot.validate and not replay["valid"]:
+            rejected["oracle replay failed"] = rejected.get("oracle replay failed", 0) + 1
+            continue
+        rel = f"episodes/{ep_id}.npz"
+        sha = save_episode(ep, root / rel)
+        return {
+            "episode_id": ep_id, "object_id": unit.object_id, "split": slot.split,
+            "category": unit.category, "demonstrator": slot.demonstrator.group,
+            "demonstrator_id": slot.demonstrator.id, "viewpoint": slot.viewpoint,
+            "grasp_type": ep.attrs["grasp_type"], "pair_similarity": f"{ep.attrs['pair_similarity']:.6f}",
+            "rotation_deg": f"{ep.extra['rotation_deg']:.3f}", "flagged": "0" if replay["valid"] else "1",
+            "file": rel, "sha256": sha, "motion": ep.extra["motion"], "family": family,
+            "hand_scale": f"{ep.attrs['hand_scale']:.4f}", "attempt": attempt,
+        }
+    return None
+
+
 def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
     unit, root_s, cfg_d = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -201,41 +240,28 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
         asset = ObjectAsset.build(unit.object_id, unit.category, family, mesh, derive_seed(unit.seed, "asset", obj_try),
                                   cfg.object_points)
         rows = []
-        slots_failed = 0
+        missing: list[int] = []
         for s_idx, slot in enumerate(unit.slots):
-            ep_id = f"{unit.object_id}-{s_idx:02d}"
-            done = False
-            for attempt in range(cfg.max_attempts_per_episode):
-                seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
-                try:
-                    ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg)
-                except Rejected as e:
-                    key = str(e).split(" (")[0][:60]
-                    rejected[key] = rejected.get(key, 0) + 1
-                    continue
-                replay = oracle_replay(ep, mesh)
-                ep.extra["oracle_replay"] = replay
-                if slot.validate and not replay["valid"]:
-                    rejected["oracle replay failed"] = rejected.get("oracle replay failed", 0) + 1
-                    continue
-                rel = f"episodes/{ep_id}.npz"
-                sha = save_episode(ep, root / rel)
-                rows.append({
-                    "episode_id": ep_id, "object_id": unit.object_id, "split": slot.split,
-                    "category": unit.category, "demonstrator": slot.demonstrator.group,
-                    "demonstrator_id": slot.demonstrator.id, "viewpoint": slot.viewpoint,
-                    "grasp_type": ep.attrs["grasp_type"], "pair_similarity": f"{ep.attrs['pair_similarity']:.6f}",
-                    "rotation_deg": f"{ep.extra['rotation_deg']:.3f}", "flagged": "0" if replay["valid"] else "1",
-                    "file": rel, "sha256": sha, "motion": ep.extra["motion"], "family": family,
-                    "hand_scale": f"{ep.attrs['hand_scale']:.4f}",
-                })
-                done = True
-                break
-            if not done:
-                slots_failed += 1
-        if slots_failed <= len(unit.slots) // 3 or obj_try == 5:
+            row = _fill_slot(unit, s_idx, slot, obj_try, asset, mesh, family, root, cfg,
+                             range(cfg.max_attempts_per_episode), rejected)
+            if row is None:
+                missing.append(s_idx)
+            else:
+                rows.append(row)
+        if len(missing) <= len(unit.slots) // 3 or obj_try == 5:
             break
         rejected["object replaced"] = rejected.get("object replaced", 0) + 1
+    # An evaluation case that is still empty is recorded again on the same object until one take
+    # passes the oracle (the protocol's fixed split sizes); the object was already judged above on the
+    # standard budget, so this top-up never changes which object a unit keeps.
+    extra = range(cfg.max_attempts_per_episode, cfg.max_attempts_per_episode + cfg.eval_extra_attempts)
+    for s_idx in missing:
+        if unit.slots[s_idx].validate:
+            row = _fill_slot(unit, s_idx, unit.slots[s_idx], obj_try, asset, mesh, family, root, cfg, extra,
+                             rejected)
+            if row is not None:
+                rows.append(row)
+    rows.sort(key=lambda r: r["episode_id"])
     assert asset is not None
     record = {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
               "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": time.perf_counter() - t0}
@@ -280,7 +306,7 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
         "name": f"h2g-synth-{suite}",
         "suite": suite,
         "format_version": FORMAT_VERSION,
-        "generator": {"seed": seed, "config": cfg_d},
+        "generator": {"revision": GENERATOR_REVISION, "seed": seed, "config": cfg_d},
         "counts": {"episodes": len(rows), "objects": len(units), **counts,
                    "flagged": sum(1 for r in rows if r["flagged"] == "1")},
         "rejections": dict(sorted(rejected.items())),
@@ -302,7 +328,7 @@ def _worker_init() -> None:
 
 
 def suite_root(suite: str, seed: int = DEFAULT_SEED) -> Path:
-    return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-seed{seed}"
+    return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-g{GENERATOR_REVISION}-seed{seed}"
 
 
 def ensure_suite(suite: str = "mini", seed: int = DEFAULT_SEED, workers: int | None = None,
