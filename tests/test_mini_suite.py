@@ -15,7 +15,8 @@ def _mini_root() -> Path:
     env = os.environ.get("H2G_BENCH_MINI_DATASET")
     if env:
         return Path(env)
-    return suite_root("mini")
+    # the user's cache (the test session points H2G_BENCH_CACHE at its own folder for smoke)
+    return Path.home() / ".cache" / "h2g-bench" / "datasets" / suite_root("mini").name
 
 
 @pytest.fixture(scope="module")
