@@ -132,3 +132,22 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
     # the training slot got the standard 2 takes only; slot 4 stopped at its first success
     assert sum(s == derive_seed(unit.seed, 0, 5, a) for s in seen for a in range(5)) == 2
     assert rec["rejected"]["no reachable flip motion"] == len(seen) - 5
+
+
+def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
+    from h2g_bench.data.generator import grasps_fitting_face
+    from h2g_bench.grasping import table_feasible_grasps
+
+    for seed in range(20):  # the first object with several resting faces and grasps
+        fam, mesh = make_object("necessities", np.random.default_rng(seed))
+        obj = ObjectAsset.build("obj", "necessities", fam, mesh, seed)
+        if len(obj.stable) > 1 and obj.grasps:
+            break
+    assert len(obj.stable) > 1
+    for k in range(len(obj.stable)):
+        fit = grasps_fitting_face(obj, obj.grasps, k)
+        ids = {id(g) for g in fit}
+        for yaw, xy in ((0.7, (0.45, 0.1)), (2.9, (0.40, -0.2))):
+            here = table_feasible_grasps(obj.resting_pose(k, yaw, xy), obj.grasps)
+            assert len(here) == len(fit)
+        assert all(id(g) in {id(h) for h in obj.grasps} for g in fit) and len(ids) == len(fit)

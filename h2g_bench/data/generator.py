@@ -101,6 +101,9 @@ class GeneratorConfig:
     eval_extra_attempts: int = 24
     task_tries: int = 4  # start poses tried per attempt
     max_centre_offset: float = 0.012  # m between the hand's contact centre and the UMI TCP
+    # For a flip, choose the target resting face first and grasp only where the hand still fits after
+    # the flip (as a person does). Off in generator revision 2 (the shipped data); see _plan_task.
+    flip_aware_grasps: bool = False
 
     def to_json(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -240,6 +243,16 @@ class _Task:
     kind: str
 
 
+def grasps_fitting_face(obj: ObjectAsset, grasps: list[Grasp], k: int) -> list[Grasp]:
+    """The grasps that a hand can still hold when the object rests on stable face ``k``.
+
+    A turn about the vertical keeps the approach direction and every height, so this depends on the
+    resting face alone, not on the yaw or the place where the object is put down.
+    """
+    O = obj.resting_pose(k, 0.0, (0.0, 0.0))
+    return [g for g in grasps if table_feasible_grasps(O, [g])]
+
+
 def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
                cfg: GeneratorConfig) -> _Task:
     """Start pose, grasp, hand placement and a reachable motion of the requested kind."""
@@ -250,6 +263,12 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
     feasible = table_feasible_grasps(O1, obj.grasps)
     if not feasible:
         raise Rejected("no grasp approachable from above or the side at the start pose")
+    k2_flip = None
+    if cfg.flip_aware_grasps and kind == "flip" and len(obj.stable) > 1:
+        k2_flip = int(rng.choice([k for k in range(len(obj.stable)) if k != k1]))
+        feasible = grasps_fitting_face(obj, feasible, k2_flip)
+        if not feasible:
+            raise Rejected("no grasp usable at both the start and the flipped pose")
     arm = "left" if xy1[1] >= 0 else "right"
     # grasps the robot can reach at the start (a demonstrator imitating within the robot's reach)
     reachable: list[Grasp] = []
@@ -294,7 +313,7 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
            float(np.clip(xy1[1] + dist * np.sin(direction), *cfg.workspace_y)))
     candidates = []
     if kind == "flip":
-        k2 = int(rng.choice(others))
+        k2 = k2_flip if k2_flip is not None else int(rng.choice(others))
         for yaw in np.linspace(0, 2 * np.pi, 24, endpoint=False):
             candidates.append(obj.resting_pose(k2, yaw, xy2))
     elif kind == "in_plane":
