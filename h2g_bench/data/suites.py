@@ -12,6 +12,8 @@ Splits are by object, so no test object appears in training (the paper's protoco
 them from the same seeds), so results on ``mini`` have the paper's sample sizes; ``mini`` only
 shrinks the training data. Every evaluation episode passed the oracle replay on the simulated
 robot (that is the definition of the splits); training episodes that fail it are kept but flagged.
+The evaluation splits have fixed sizes: a case still empty after the standard budget of takes is
+recorded again on its object (``GeneratorConfig.eval_extra_attempts``) until one take passes.
 
 Work is split into one unit per object; a unit writes its mesh, its episodes and a small
 ``units/<object_id>.json`` record atomically, so an interrupted build resumes where it stopped and
