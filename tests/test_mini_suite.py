@@ -1,4 +1,4 @@
-"""Checks on the default `mini` suite itself. Generating it takes ~20–35 min on 2 cores, so these run
+"""Checks on the default `mini` suite itself. Generating it takes ~36 min on 2 cores, so these run
 only where it already exists (the user cache, or $H2G_BENCH_MINI_DATASET); elsewhere they skip."""
 
 import os
