@@ -12,25 +12,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import multiprocessing as mp
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import SUITES, _run_unit, _worker_init, plan_units
+from h2g_bench.data.suites import SUITES, plan_units, run_units
 
 
 def build(units, cfg: GeneratorConfig, workers: int) -> tuple[list[dict], float]:
     with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "units").mkdir()
-        args = [(u, d, cfg.to_json()) for u in units]
         t = time.perf_counter()
-        with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
-            recs = list(pool.imap_unordered(_run_unit, args))
+        recs = run_units(units, d, cfg, workers)
         return recs, time.perf_counter() - t
 
 

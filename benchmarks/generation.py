@@ -8,27 +8,18 @@ Each run builds the same first N training-object units of the ``full`` plan into
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import tempfile
 import time
-from pathlib import Path
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import SUITES, _run_unit, _worker_init, plan_units
+from h2g_bench.data.suites import SUITES, plan_units, run_units
 
 
 def run(units, workers: int) -> tuple[float, int]:
-    cfg = GeneratorConfig().to_json()
     with tempfile.TemporaryDirectory() as d:
-        args = [(u, d, cfg) for u in units]
-        (Path(d) / "units").mkdir()
         t = time.perf_counter()
-        if workers == 1:
-            recs = [_run_unit(a) for a in args]
-        else:
-            with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
-                recs = list(pool.imap_unordered(_run_unit, args))
+        recs = run_units(units, d, GeneratorConfig(), workers)
         return time.perf_counter() - t, sum(len(r["rows"]) for r in recs)
 
 

@@ -26,6 +26,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -271,6 +272,26 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
     return record
 
 
+def run_units(units: list[ObjectUnit], root: str | Path, cfg: GeneratorConfig, workers: int = 1,
+              on_record: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Build (or read back) every unit into ``root``, in-process or on a spawn pool; their records."""
+    (Path(root) / "units").mkdir(parents=True, exist_ok=True)
+    args = [(u, str(root), cfg.to_json()) for u in units]
+
+    def collect(results: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+        records = []
+        for rec in results:
+            records.append(rec)
+            if on_record:
+                on_record(rec)
+        return records
+
+    if workers <= 1:
+        return collect(map(_run_unit, args))
+    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+        return collect(pool.imap_unordered(_run_unit, args))
+
+
 def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEED, workers: int = 1,
                   config: GeneratorConfig | None = None, progress: bool = True) -> Path:
     """Generate (or finish generating) a suite's dataset into ``root``."""
@@ -283,19 +304,8 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
     units = plan_units(spec, seed)
     cfg_d = cfg.to_json()
     t0 = time.perf_counter()
-    records: list[dict[str, Any]] = []
-    args = [(u, str(root), cfg_d) for u in units]
     bar = tqdm(total=len(units), desc=f"generating {suite}", unit="object", disable=not progress)
-    if workers <= 1:
-        for a in args:
-            records.append(_run_unit(a))
-            bar.update()
-    else:
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_worker_init) as pool:
-            for rec in pool.imap_unordered(_run_unit, args):
-                records.append(rec)
-                bar.update()
+    records = run_units(units, root, cfg, workers, on_record=lambda _rec: bar.update())
     bar.close()
     rows = [r for rec in records for r in rec["rows"]]
     write_manifest(root / "manifest.csv", rows)
