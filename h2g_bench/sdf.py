@@ -35,3 +35,32 @@ class GridSDF:
         extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
         return (d + extra).reshape(p.shape[:-1])
 
+
+    def gradient(self, points: np.ndarray) -> np.ndarray:
+        """∇d at the points (…, 3): the exact derivative of the trilinear interpolation ``__call__`` uses.
+
+        Used where an optimiser needs the penetration term's derivative (the generator's hand fit).
+        Outside the grid it is the boundary cell's (the lower-bound term there is not differentiated).
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        idx = np.clip((p - self.origin) / self.pitch, 0.0, self.shape - 1.000001)
+        i = np.floor(idx).astype(int)
+        f = idx - i
+        V = self.values
+        x0, y0, z0 = i[:, 0], i[:, 1], i[:, 2]
+        x1, y1, z1 = x0 + 1, y0 + 1, z0 + 1
+        c = {(a, b, e): V[(x0, x1)[a], (y0, y1)[b], (z0, z1)[e]].astype(float)
+             for a in (0, 1) for b in (0, 1) for e in (0, 1)}
+        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+        w = {0: (1 - fx, 1 - fy, 1 - fz), 1: (fx, fy, fz)}
+        g = np.zeros_like(p)
+        for b in (0, 1):
+            for e in (0, 1):
+                g[:, 0] += (c[1, b, e] - c[0, b, e]) * w[b][1] * w[e][2]
+        for a in (0, 1):
+            for e in (0, 1):
+                g[:, 1] += (c[a, 1, e] - c[a, 0, e]) * w[a][0] * w[e][2]
+        for a in (0, 1):
+            for b in (0, 1):
+                g[:, 2] += (c[a, b, 1] - c[a, b, 0]) * w[a][0] * w[b][1]
+        return (g / self.pitch).reshape(np.shape(points))

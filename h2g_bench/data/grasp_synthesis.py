@@ -14,11 +14,12 @@ A placement is kept only when the thumb and at least one opposing finger touch t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from h2g_bench.data.hand import FINGER_ORDER, GRASP_TYPES, HandModel, HandPose, close_toward, open_pose
+from h2g_bench.data.hand import FINGER_JOINTS, FINGER_ORDER, GRASP_TYPES, HandModel, HandPose, close_toward, open_pose
 from h2g_bench.geometry import make_pose, normalize, transform_points
 from h2g_bench.grasping import Grasp
 from h2g_bench.sdf import GridSDF
@@ -123,17 +124,39 @@ def _centre_contact(hand: HandModel, pose: HandPose, T: np.ndarray, grasp: Grasp
     return T, pose
 
 
-def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
-               twist_deg: float = 15.0, object_points: np.ndarray | None = None) -> HandGrasp | None:
-    """Optimise wrist pose and finger closure so thumb and opposing fingers sit on the grasp contacts.
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """J_l(ω) of SO(3): d(exp(ω)·v)/dω = −[exp(ω)·v]× · J_l(ω)."""
+    th = float(np.sqrt(w @ w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * K + (K @ K) / 6.0
+    return np.eye(3) + (1.0 - np.cos(th)) / th**2 * K + (th - np.sin(th)) / th**3 * (K @ K)
 
-    Least squares over (wrist rotation increment, wrist translation, closure of the thumb and of each
-    opposing finger) with residuals: thumb pad → left contact, opposing pads → right contact, SDF
-    penetration of every hand point, and a pull toward the initial alignment (palm toward the approach).
-    Idle fingers then close until they touch the surface or reach their resting curl.
-    """
-    from scipy.optimize import least_squares
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+JACOBIANS = ("numeric", "analytic")
+
+
+@dataclass
+class HandFit:
+    """The hand-fit least-squares problem of :func:`place_hand` (its own object so it can be tested)."""
+
+    residuals: Callable[[np.ndarray], np.ndarray]
+    jac: Callable[[np.ndarray], np.ndarray]
+    x0: np.ndarray
+    bounds: tuple[np.ndarray, np.ndarray]
+    unpack: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, HandPose]]
+    tgt_thumb: np.ndarray
+    tgt_opp: np.ndarray
+    active: tuple[str, ...]
+
+
+def hand_fit(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
+             twist_deg: float = 15.0) -> HandFit:
+    """Initial alignment (one draw of ``rng``: the twist about the closing axis) and the fit's terms."""
     from h2g_bench.geometry import axis_angle_to_matrix
 
     pose0 = open_pose(grasp_type)
@@ -167,6 +190,12 @@ def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng
     sub = np.concatenate([np.flatnonzero(act_mask),
                           np.random.default_rng(0).choice(rest, min(80, len(rest)), replace=False)])
 
+    # per active finger: (positions in ``sub`` of its points, their index among the finger's points)
+    sub_of = {}
+    for f in active:
+        fidx = np.flatnonzero(hand.finger_mask(f))
+        rows_f = np.flatnonzero(np.isin(sub, fidx))
+        sub_of[f] = (rows_f, np.searchsorted(fidx, sub[rows_f]))
     cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def fk(x):  # finite differences perturb one parameter at a time: reuse FK for pose-only steps
@@ -192,10 +221,73 @@ def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng
             0.02 * x[:3],
         ])
 
+    def jac(x):
+        R = _rodrigues(x[:3]) @ R0
+        t = t0 + x[3:6]
+        Jl, Pl = fk(x)
+        U = Pl @ R.T  # hand points about the wrist, world orientation
+        pen_rows = np.flatnonzero(0.0005 - sdf(U + t) > 0.0)
+        g = sdf.gradient(U[pen_rows] + t)
+        Jw = _left_jacobian(x[:3])
+        n_sub = len(sub)
+        M = np.zeros((6 + n_sub + 3, 6 + len(active)))
+        for r0, u in ((0, R @ Jl[_TIP["thumb"]]), (3, R @ _opposing_target(Jl, grasp_type))):
+            M[r0 : r0 + 3, :3] = -10.0 * _skew(u) @ Jw
+            M[r0 : r0 + 3, 3:6] = 10.0 * np.eye(3)
+        M[6 + pen_rows, :3] = 100.0 * np.cross(g, U[pen_rows]) @ Jw
+        M[6 + pen_rows, 3:6] = -100.0 * g
+        h = 1e-4  # a finger's closure: forward differences of that finger's chain alone
+        pen_pos = np.full(n_sub, -1)
+        pen_pos[pen_rows] = np.arange(len(pen_rows))
+        for j, f in enumerate(active):
+            xp = x.copy()
+            xp[6 + j] += h
+            Jf, Pf = hand.finger_fk(_fingers_pose(pose0, dict(zip(active, xp[6:]))), f)
+            dJ = np.zeros_like(Jl)
+            dJ[FINGER_JOINTS[f]] = (Jf - Jl[FINGER_JOINTS[f]]) / h
+            M[0:3, 6 + j] = 10.0 * R @ dJ[_TIP["thumb"]]
+            M[3:6, 6 + j] = 10.0 * R @ _opposing_target(dJ, grasp_type)
+            rows_f, pts_f = sub_of[f]
+            hit = pen_pos[rows_f] >= 0
+            if np.any(hit):
+                dP = (Pf[pts_f[hit]] - Pl[rows_f[hit]]) / h
+                M[6 + rows_f[hit], 6 + j] = -100.0 * np.sum(g[pen_pos[rows_f[hit]]] * (dP @ R.T), axis=1)
+        M[6 + n_sub :, :3] = 0.02 * np.eye(3)
+        return M
+
     x0 = np.concatenate([np.zeros(6), np.full(len(active), 0.3)])
     lb = np.concatenate([np.full(3, -0.6), np.full(3, -0.08), np.full(len(active), -0.6)])  # < 0: wider than the pre-shape
     ub = np.concatenate([np.full(3, 0.6), np.full(3, 0.08), np.ones(len(active))])
-    sol = least_squares(residuals, x0, bounds=(lb, ub), max_nfev=25, x_scale="jac", diff_step=1e-3)
+    return HandFit(residuals, jac, x0, (lb, ub), unpack, tgt_thumb, tgt_opp, active)
+
+
+def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
+               twist_deg: float = 15.0, object_points: np.ndarray | None = None, jacobian: str = "numeric",
+               max_nfev: int = 25) -> HandGrasp | None:
+    """Optimise wrist pose and finger closure so thumb and opposing fingers sit on the grasp contacts.
+
+    Least squares over (wrist rotation increment, wrist translation, closure of the thumb and of each
+    opposing finger) with residuals: thumb pad → left contact, opposing pads → right contact, SDF
+    penetration of every hand point, and a pull toward the initial alignment (palm toward the approach).
+    Idle fingers then close until they touch the surface or reach their resting curl.
+
+    ``jacobian="numeric"`` is generator revision 2 (scipy's finite differences: one residual, SDF
+    query included, per parameter); ``"analytic"`` differentiates the wrist terms in closed form
+    (SO(3) left Jacobian, SDF gradient) and only the finger closures by forward kinematics, which
+    costs a fraction and lets the fit run more iterations for the same time.
+    """
+    if jacobian not in JACOBIANS:
+        raise ValueError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}")
+    from scipy.optimize import least_squares
+
+    fit = hand_fit(hand, grasp, grasp_type, sdf, rng, twist_deg)
+    if jacobian == "analytic":
+        sol = least_squares(fit.residuals, fit.x0, jac=fit.jac, bounds=fit.bounds, max_nfev=max_nfev, x_scale="jac")
+    else:
+        sol = least_squares(fit.residuals, fit.x0, bounds=fit.bounds, max_nfev=max_nfev, x_scale="jac",
+                            diff_step=1e-3)
+    unpack, tgt_thumb, tgt_opp, active = fit.unpack, fit.tgt_thumb, fit.tgt_opp, fit.active
+    opp = GRASP_TYPES[grasp_type]["opposing"]
     R, t, pose = unpack(sol.x)
     T = make_pose(R, t)
     # squeeze: active fingers that stopped short keep closing until they touch; idle fingers close

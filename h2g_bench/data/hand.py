@@ -49,6 +49,8 @@ _ORDER = ["wrist",
           "thumb1", "thumb2", "thumb3",
           "thumb_tip", "index_tip", "middle_tip", "ring_tip", "pinky_tip"]
 FINGER_ORDER = ("thumb", "index", "middle", "ring", "pinky")
+# rows of HandModel.joints belonging to each finger: its three bone origins, then its tip
+FINGER_JOINTS = {f: [_ORDER.index(f"{f}{i}") for i in (1, 2, 3)] + [_ORDER.index(f"{f}_tip")] for f in FINGER_ORDER}
 
 
 @dataclass
@@ -118,11 +120,13 @@ class HandModel:
         self._build_surface(np.random.default_rng(seed))
 
     # ------------------------------------------------------------------------------ FK
-    def _chains(self, pose: HandPose):
-        """Per finger: ([(origin, R, length) per bone], tip), right-hand frame, metres."""
+    def _chains(self, pose: HandPose, only: str | None = None):
+        """Per finger (or only one): ([(origin, R, length) per bone], tip), right-hand frame, metres."""
         s = self.scale
         out = {}
         for f, (mcp, lengths) in FINGERS.items():
+            if only is not None and f != only:
+                continue
             fl, f2, f3, ab = (float(v) for v in pose.angles[f])
             fl = min(max(fl, MCP_FLEX[0]), MCP_FLEX[1])
             f2 = min(max(f2, PIP_FLEX[0]), PIP_FLEX[1])
@@ -137,6 +141,8 @@ class HandModel:
                 bones.append((p, R, L * s))
                 p = p + R[:, 0] * (L * s)
             out[f] = (bones, p)
+        if only is not None and only != "thumb":
+            return out
         # thumb: rests pointing radially-distally, rotated toward the palm (opposition)
         t1, t2, t3, _ = (float(v) for v in pose.angles["thumb"])
         R = _THUMB_BASE @ rot_y(min(max(t1, -0.2), 1.3) * 0.9)
@@ -162,7 +168,22 @@ class HandModel:
 
     def points(self, pose: HandPose, finger: str | None = None) -> np.ndarray:
         """Surface points (n_points, 3) in the hand frame (or only those of one finger)."""
-        return self.joints_and_points(pose, finger=finger)[1]
+        if finger is None:
+            return self.joints_and_points(pose)[1]
+        return self.finger_fk(pose, finger)[1]
+
+    def finger_fk(self, pose: HandPose, finger: str) -> tuple[np.ndarray, np.ndarray]:
+        """One finger's joints (4, 3: the rows :data:`FINGER_JOINTS` of :meth:`joints`) and its surface
+        points (those of :meth:`finger_mask`), from that finger's chain alone (the hand fit's hot path)."""
+        bones, tip = self._chains(pose, only=finger)[finger]
+        J = self._mirror(np.stack([o for o, _R, _L in bones] + [tip]))
+        fi = FINGER_ORDER.index(finger)
+        out = np.empty((self.n_points, 3))
+        for (g, b), idx in self._groups.items():
+            if g == fi:
+                o, R, _L = bones[b]
+                out[idx] = self._local[idx] @ R.T + o
+        return J, self._mirror(out[self._finger_of == fi])
 
     def joints_and_points(self, pose: HandPose, finger: str | None = None, points: bool = True):
         """Both from one forward-kinematics pass (the optimiser's hot path)."""
