@@ -1,11 +1,14 @@
-"""How often the generator realises each motion kind, with and without flip-aware grasp choice.
+"""What each generator revision produces on the same objects: motion mix, pair similarity, yield, cost.
 
-Prints a table; not a test. Usage: python benchmarks/flip_mix.py [--objects 10] [--workers 2]
+Prints a table; not a test. Usage:
+    python benchmarks/generator_revisions.py [--objects 10] [--workers 2] [--revisions 2 3]
+        [--variant 'label:key=value,key=value' ...]
 
-Builds the same N training-object units of the ``full`` plan (objects that ``mini`` does not use)
-twice into temporary folders — the shipped generator (revision 2) and ``flip_aware_grasps=True`` —
-and reports the realised motion mix against the configured one, the rotation of flips, the yield
-and the time per kept episode.
+Builds the same N training-object units of the ``full`` plan (objects that ``mini`` does not use) into
+a temporary folder per revision (and per ``--variant``: a revision's preset with some fields changed,
+for calibration experiments) and reports the realised motion mix against the configured one, the
+rotation of flips, the retained pairs' similarity (the paper: mean 0.957, median 0.958), the share
+flagged by the oracle replay, episodes kept per slot, and CPU seconds per kept episode.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import SUITES, plan_units, run_units
+from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
 
 
 def build(units, cfg: GeneratorConfig, workers: int) -> tuple[list[dict], float]:
@@ -29,29 +32,50 @@ def build(units, cfg: GeneratorConfig, workers: int) -> tuple[list[dict], float]
         return recs, time.perf_counter() - t
 
 
+def parse_variant(text: str) -> tuple[str, int, dict]:
+    """'label@rev:key=value,…' → (label, revision, overrides); values parsed as Python literals."""
+    import ast
+
+    head, _, body = text.partition(":")
+    label, _, rev = head.partition("@")
+    over = {}
+    for kv in filter(None, body.split(",")):
+        k, _, v = kv.partition("=")
+        over[k.strip()] = ast.literal_eval(v.strip())
+    return label, int(rev or max(REVISIONS)), over
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--objects", type=int, default=10)
     ap.add_argument("--first", type=int, default=100, help="index of the first training object of `full`")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--revisions", type=int, nargs="*", default=sorted(REVISIONS))
+    ap.add_argument("--variant", action="append", default=[], help="label@revision:key=value,key=value")
     a = ap.parse_args()
     names = {f"train-{i:04d}" for i in range(a.first, a.first + a.objects)}
     units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
-    base = GeneratorConfig()
-    print(f"{len(units)} objects, {sum(len(u.slots) for u in units)} slots; configured mix {base.motion_mix}")
-    print(f"{'generator':24s} {'episodes':>8s} {'flip':>6s} {'in_plane':>8s} {'transfer':>8s} "
-          f"{'flip rot. median':>16s} {'oracle fails':>12s} {'s / episode':>11s}")
-    for label, cfg in (("revision 2 (shipped)", base),
-                       ("flip-aware grasps", dataclasses.replace(base, flip_aware_grasps=True))):
+    n_slots = sum(len(u.slots) for u in units)
+    runs = [(f"revision {r}", REVISIONS[r]) for r in a.revisions]
+    for v in a.variant:
+        label, rev, over = parse_variant(v)
+        runs.append((label, dataclasses.replace(REVISIONS[rev], **over)))
+    print(f"{len(units)} objects, {n_slots} slots; configured mix {GeneratorConfig().motion_mix}")
+    print(f"{'generator':22s} {'kept':>5s} {'flip':>6s} {'in_plane':>8s} {'transfer':>8s} {'flip rot.':>9s} "
+          f"{'sim mean':>8s} {'median':>7s} {'flagged':>7s} {'s / ep':>6s}")
+    print(f"{'paper':22s} {'':>5s} {'':>6s} {'':>8s} {'':>8s} {'':>9s} {0.957:8.3f} {0.958:7.3f}")
+    for label, cfg in runs:
         recs, sec = build(units, cfg, a.workers)
         rows = [r for rec in recs for r in rec["rows"]]
         n = max(len(rows), 1)
         share = {k: 100 * sum(r["motion"] == k for r in rows) / n for k in ("flip", "in_plane", "transfer")}
         flips = [float(r["rotation_deg"]) for r in rows if r["motion"] == "flip"]
         med = f"{np.median(flips):.0f}°" if flips else "–"
+        sim = np.array([float(r["pair_similarity"]) for r in rows]) if rows else np.array([np.nan])
         fails = 100 * sum(r["flagged"] == "1" for r in rows) / n
-        print(f"{label:24s} {len(rows):8d} {share['flip']:5.1f}% {share['in_plane']:7.1f}% {share['transfer']:7.1f}% "
-              f"{med:>16s} {fails:11.1f}% {a.workers * sec / n:11.1f}")
+        cpu = sum(rec["seconds"] for rec in recs)
+        print(f"{label:22s} {len(rows):5d} {share['flip']:5.1f}% {share['in_plane']:7.1f}% {share['transfer']:7.1f}% "
+              f"{med:>9s} {sim.mean():8.3f} {np.median(sim):7.3f} {fails:6.1f}% {cpu / n:6.1f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -24,14 +24,25 @@ def _default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+def _revision(a: argparse.Namespace) -> int:
+    from h2g_bench.data.suites import GENERATOR_REVISION, REVISIONS
+
+    rev = GENERATOR_REVISION if a.data_revision is None else a.data_revision
+    if rev not in REVISIONS:
+        raise CLIError(f"unknown --data-revision {rev}; known: {', '.join(map(str, REVISIONS))}")
+    return rev
+
+
 # ----------------------------------------------------------------------------- data
 def cmd_data_generate(a: argparse.Namespace) -> int:
     from h2g_bench.data.suites import SUITES, build_dataset, suite_root
 
     if a.suite not in SUITES:
         raise CLIError(f"unknown suite '{a.suite}'; known: {', '.join(SUITES)}")
-    root = Path(a.out) if a.out else suite_root(a.suite, a.data_seed)
-    build_dataset(root, a.suite, a.data_seed, workers=a.workers or _default_workers(), progress=not a.quiet)
+    rev = _revision(a)
+    root = Path(a.out) if a.out else suite_root(a.suite, a.data_seed, rev)
+    build_dataset(root, a.suite, a.data_seed, workers=a.workers or _default_workers(), progress=not a.quiet,
+                  revision=rev)
     meta = json.loads((root / "dataset.json").read_text())
     print(f"dataset: {root}\ncounts: {json.dumps(meta['counts'])}\nhash: {meta['content_hash']}")
     return 0
@@ -42,7 +53,8 @@ def _open_dataset(a: argparse.Namespace):
     from h2g_bench.data.suites import ensure_suite
 
     root = Path(a.dataset) if getattr(a, "dataset", None) else ensure_suite(a.suite, a.data_seed,
-                                                                             workers=_default_workers())
+                                                                             workers=_default_workers(),
+                                                                             revision=_revision(a))
     return Dataset(root)
 
 
@@ -131,7 +143,7 @@ def cmd_train(a: argparse.Namespace) -> int:
     overrides = parse_overrides(a.set or [])
     if a.seed is not None:
         overrides["seed"] = a.seed
-    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed)
+    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, revision=_revision(a))
     out = Path(a.out) if a.out else Path("checkpoints") / f"{a.method}-{a.config}-{a.suite}"
     extra = {"stage1_from": a.stage1_from} if a.stage1_from else {}
     report = fit_method(a.method, root, out, preset=a.config, overrides=overrides, suite=a.suite,
@@ -149,7 +161,8 @@ def cmd_run(a: argparse.Namespace) -> int:
     from h2g_bench.runner import RunExistsError, RunSpec, checkpoint_hash_of, run
 
     get_method_class(a.method)  # fail fast on an unknown name, before generating data
-    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, workers=a.workers)
+    root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, workers=a.workers,
+                                                          revision=_revision(a))
     ds = Dataset(root)
     if a.split not in ds.splits():
         raise CLIError(f"split '{a.split}' not in {root} (has: {', '.join(ds.splits())})")
@@ -210,12 +223,19 @@ def build_parser() -> argparse.ArgumentParser:
     def suite_args(q, dataset: bool = True):
         q.add_argument("--suite", default="mini", help="mini (default), full or smoke")
         q.add_argument("--data-seed", dest="data_seed", type=int, default=0, help="generator seed of the suite")
+        q.add_argument("--data-revision", dest="data_revision", type=int, default=None,
+                       help="generator revision of the suite (default: the current one; see `data generate --help`)")
         if dataset:
             q.add_argument("--dataset", help="a dataset folder instead of the suite's cached one")
 
     d = sub.add_parser("data", help="generate, inspect and validate datasets")
     dsub = d.add_subparsers(dest="data_command", required=True)
-    g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)")
+    g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)",
+                        description="Generate a suite's dataset into the cache (or --out); resumable. "
+                        "--data-revision picks a generator revision (a preset in h2g_bench.data.suites.REVISIONS): "
+                        "2, the default, is the data the shipped checkpoints and committed results were made "
+                        "on; 3 is calibrated to the paper's pair similarity, with flip-aware grasps and a "
+                        "faster hand fit.")
     suite_args(g, dataset=False)
     g.add_argument("--workers", type=int, default=0, help="processes (default: min(2, cores))")
     g.add_argument("--out", help="output folder (default: the cache)")

@@ -41,6 +41,14 @@ def test_run_by_suite_name_uses_the_cached_suite(smoke, tmp_path, capsys):
     assert len(rows) == 1 and json.loads(rows[0])["seed"] == 3
 
 
+def test_unknown_generator_revision_is_a_clear_error(tmp_path, capsys):
+    for cmd in (["data", "generate", "--suite", "smoke", "--out", str(tmp_path / "d")],
+                ["run", "--method", "oracle", "--suite", "smoke"]):
+        assert main([*cmd, "--data-revision", "99", "--quiet"]) == 2
+        assert "unknown --data-revision 99; known: 2, 3" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
 def test_bad_dataset_path_is_a_clear_error(tmp_path, capsys):
     assert main(["run", "--method", "oracle", "--dataset", str(tmp_path), "--quiet"]) == 2
     assert "dataset.json" in capsys.readouterr().err

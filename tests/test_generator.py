@@ -151,3 +151,65 @@ def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
             here = table_feasible_grasps(obj.resting_pose(k, yaw, xy), obj.grasps)
             assert len(here) == len(fit)
         assert all(id(g) in {id(h) for h in obj.grasps} for g in fit) and len(ids) == len(fit)
+
+
+def _toy_asset():
+    fam, mesh = make_object("toys", np.random.default_rng(3))
+    return ObjectAsset.build("obj", "toys", fam, mesh, 1)
+
+
+def test_sdf_gradient_is_the_derivative_of_the_interpolated_distance():
+    obj = _toy_asset()
+    P = obj.points[:300] + np.random.default_rng(1).normal(size=(300, 3)) * 0.004
+    h = 1e-7
+    numeric = np.stack([(obj.sdf(P + h * e) - obj.sdf(P - h * e)) / (2 * h) for e in np.eye(3)], axis=1)
+    assert np.abs(obj.sdf.gradient(P) - numeric).max() < 0.01
+    assert np.median(np.linalg.norm(obj.sdf.gradient(P), axis=1)) == pytest.approx(1.0, abs=0.1)
+
+
+@pytest.mark.parametrize("grasp_type", ["pinch", "power", "tripod", "lateral"])
+def test_hand_fit_closed_form_jacobian_matches_central_differences(grasp_type):
+    """Revision 3's hand fit: wrist terms in closed form, finger closures by one-finger FK."""
+    from h2g_bench.data.grasp_synthesis import hand_fit
+    from h2g_bench.data.hand import HandModel
+
+    obj = _toy_asset()
+    fit = hand_fit(HandModel(0.18), obj.grasps[0], grasp_type, obj.sdf, np.random.default_rng(0))
+    for k in range(3):
+        x = fit.x0 + np.random.default_rng(k).normal(size=fit.x0.shape) * 0.05
+        A = fit.jac(x)
+        h = 1e-7
+        N = np.stack([(fit.residuals(x + h * e) - fit.residuals(x - h * e)) / (2 * h) for e in np.eye(len(x))], 1)
+        err = np.abs(A - N)
+        # a handful of points may sit on an SDF cell boundary or the penetration threshold (kinks)
+        assert np.mean(err.max(axis=1) > 0.02 * np.abs(N).max()) < 0.02
+        assert np.median(err) < 1e-4
+        assert np.abs(A[:6] - N[:6]).max() < 0.01  # the fingertip targets: smooth everywhere
+
+
+def test_both_hand_fit_jacobians_place_the_hand_on_the_grasp():
+    from h2g_bench.data.grasp_synthesis import place_hand
+    from h2g_bench.data.hand import HandModel
+
+    obj = _toy_asset()
+    hand = HandModel(0.18)
+    placed = {}
+    for jac, nfev in (("numeric", 25), ("analytic", 40)):
+        placed[jac] = [place_hand(hand, g, "pinch", obj.sdf, np.random.default_rng(i), object_points=obj.points,
+                                  jacobian=jac, max_nfev=nfev) for i, g in enumerate(obj.grasps[:12])]
+    n = {k: sum(p is not None for p in v) for k, v in placed.items()}
+    assert n["analytic"] >= max(1, n["numeric"] - 2)
+    with pytest.raises(ValueError, match="jacobian"):
+        place_hand(hand, obj.grasps[0], "pinch", obj.sdf, np.random.default_rng(0), jacobian="exact")
+
+
+def test_generator_revisions_are_presets_with_their_own_cache_folder():
+    from h2g_bench.data.suites import GENERATOR_REVISION, REVISIONS, ensure_suite, generator_config, suite_root
+
+    assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
+    assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
+    assert generator_config() == REVISIONS[GENERATOR_REVISION]
+    assert suite_root("mini", 0, 3).name == "h2g-synth-mini-v1-g3-seed0"
+    assert suite_root("mini", 0, 2) != suite_root("mini", 0, 3)
+    with pytest.raises(ValueError, match="unknown generator revision 9"):
+        ensure_suite("smoke", revision=9)

@@ -100,3 +100,18 @@ def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
         if getattr(cls, "learned", False) and cls.__module__.startswith("h2g_bench.methods."):
             prov = json.loads((cls.shipped_checkpoint() / "provenance.json").read_text())
             assert prov["split_hash"] == mini.split_hash(prov["split"]), name
+
+
+@pytest.mark.slow
+def test_revision_2_still_rebuilds_byte_for_byte(mini, tmp_path):
+    """Listed revisions stay reproducible after later generator changes (two cheap units rebuilt)."""
+    from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
+
+    if mini.meta.get("generator", {}).get("revision") != 2:
+        pytest.skip("this mini is not revision 2")
+    units = [u for u in plan_units(SUITES["mini"]) if u.object_id in {"train-0001", "val-0005"}]
+    recs = run_units(units, tmp_path, REVISIONS[2])
+    rows = [r for rec in recs for r in rec["rows"]]
+    assert len(rows) == 7
+    assert {r["episode_id"]: r["sha256"] for r in rows} == {r["episode_id"]: mini.rows[r["episode_id"]]["sha256"]
+                                                            for r in rows}

@@ -85,9 +85,10 @@ class GeneratorConfig:
     hand_points: int = 778
     track_points: int = 48
     similarity_threshold: float = 0.9
-    # UMI deviation model. Target: retained pairs with mean similarity ≈ 0.957 (paper). Measured on
-    # mini (seed 0): mean 0.943 / median 0.946 — even with no deviation the hand's contact centre
-    # sits ~8 mm from the UMI TCP across the fingers, so the deviations are kept small.
+    # UMI deviation model. Target: retained pairs with mean similarity ≈ 0.957 (paper). These defaults
+    # (revision 2) give mean 0.943 / median 0.946 on mini (seed 0): even with no deviation the hand's
+    # contact centre sits 6.6 mm (mean) from the UMI TCP. Revision 3 (suites.REVISIONS) calibrates:
+    # centres within 8 mm (max_centre_offset) and 1.5 mm / 2.5° deviations reach 0.957 / 0.958.
     umi_sigma_pos: float = 0.0035
     umi_sigma_rot_deg: float = 3.5
     umi_speed_range: tuple[float, float] = (0.85, 1.2)
@@ -104,6 +105,10 @@ class GeneratorConfig:
     # For a flip, choose the target resting face first and grasp only where the hand still fits after
     # the flip (as a person does). Off in generator revision 2 (the shipped data); see _plan_task.
     flip_aware_grasps: bool = False
+    end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
+    # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see place_hand)
+    hand_fit_jacobian: str = "numeric"
+    hand_fit_max_nfev: int = 25
 
     def to_json(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -284,7 +289,8 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
     hg: HandGrasp | None = None
     for grasp in reachable:
         gtype = choose_grasp_type(grasp.width, mass, rng)
-        hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points)
+        hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points,
+                        jacobian=cfg.hand_fit_jacobian, max_nfev=cfg.hand_fit_max_nfev)
         if hg is None:
             continue
         hand_pts_obj = transform_points(hg.T_obj_hand, hand.points(hg.pose))
@@ -332,7 +338,7 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
     marker_h = rng.uniform(0.02, 0.08)
     durations = (rng.uniform(0.5, 0.8), rng.uniform(1.6, 2.8), rng.uniform(0.5, 0.8))
     chosen = None
-    for O2 in candidates[:6]:
+    for O2 in candidates[: cfg.end_pose_candidates]:
         W2 = O2 @ grasp.T_obj_tcp
         if not (approach_ok(W2) and clears_table(W2, grasp.width)):
             continue

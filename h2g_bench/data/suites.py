@@ -52,10 +52,22 @@ from h2g_bench.data.objects import CATEGORY_SHARES, category_counts, make_object
 from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
 from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
 
-# Bumped whenever the generator's output for a seed changes, so a dataset cached by an older generator
-# is never taken for the current one (it is part of the cache folder name and of dataset.json).
-# 2: empty evaluation slots get further takes on their object (the splits now hold 186 / 36 / 80).
-GENERATOR_REVISION = 2
+# A generator revision is a named GeneratorConfig preset. A dataset records the revision it was built
+# with (cache folder name, dataset.json), so a cache of one revision is never taken for another, and
+# every listed revision still rebuilds byte for byte, so results measured on it stay reproducible.
+# 2: empty evaluation slots get further takes on their object (the splits hold 186 / 36 / 80).
+# 3: flips choose the target face first (flip_aware_grasps), twice the end poses are tried for reach,
+#    the hand fit uses its closed-form Jacobian and more iterations, and the UMI operator imitates the
+#    hand more closely: centres within 8 mm, smaller path deviations — the calibration that brings the
+#    retained pairs to the paper's similarity (benchmarks/generator_revisions.py, 12 objects of `full`:
+#    mean 0.957 / median 0.958; revision 2: 0.940 / 0.941). Not yet the default: the shipped
+#    checkpoints and committed rows are revision 2 until they are rebuilt on it (tools/rebuild_results.py).
+REVISIONS: dict[int, GeneratorConfig] = {
+    2: GeneratorConfig(),
+    3: GeneratorConfig(flip_aware_grasps=True, end_pose_candidates=12, hand_fit_jacobian="analytic",
+                       hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5),
+}
+GENERATOR_REVISION = 2  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
 TEST_OBJECTS = 40
@@ -292,13 +304,25 @@ def run_units(units: list[ObjectUnit], root: str | Path, cfg: GeneratorConfig, w
         return collect(pool.imap_unordered(_run_unit, args))
 
 
+def generator_config(revision: int = GENERATOR_REVISION) -> GeneratorConfig:
+    """The preset of a generator revision."""
+    if revision not in REVISIONS:
+        raise ValueError(f"unknown generator revision {revision}; known: {', '.join(map(str, REVISIONS))}")
+    return REVISIONS[revision]
+
+
 def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEED, workers: int = 1,
-                  config: GeneratorConfig | None = None, progress: bool = True) -> Path:
-    """Generate (or finish generating) a suite's dataset into ``root``."""
+                  config: GeneratorConfig | None = None, progress: bool = True,
+                  revision: int = GENERATOR_REVISION) -> Path:
+    """Generate (or finish generating) a suite's dataset into ``root``.
+
+    ``config`` overrides the revision's preset (experiments); the dataset then still names ``revision``
+    but records the config it was really built with.
+    """
     from tqdm import tqdm
 
     spec = SUITES[suite]
-    cfg = config or GeneratorConfig()
+    cfg = config or generator_config(revision)
     root = Path(root)
     (root / "units").mkdir(parents=True, exist_ok=True)
     units = plan_units(spec, seed)
@@ -318,7 +342,7 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
         "name": f"h2g-synth-{suite}",
         "suite": suite,
         "format_version": FORMAT_VERSION,
-        "generator": {"revision": GENERATOR_REVISION, "seed": seed, "config": cfg_d},
+        "generator": {"revision": revision, "seed": seed, "config": cfg_d},
         "counts": {"episodes": len(rows), "objects": len(units), **counts,
                    "flagged": sum(1 for r in rows if r["flagged"] == "1")},
         "rejections": dict(sorted(rejected.items())),
@@ -339,18 +363,20 @@ def _worker_init() -> None:
         pass
 
 
-def suite_root(suite: str, seed: int = DEFAULT_SEED) -> Path:
-    return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-g{GENERATOR_REVISION}-seed{seed}"
+def suite_root(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_REVISION) -> Path:
+    return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-g{revision}-seed{seed}"
 
 
 def ensure_suite(suite: str = "mini", seed: int = DEFAULT_SEED, workers: int | None = None,
-                 progress: bool = True) -> Path:
+                 progress: bool = True, revision: int = GENERATOR_REVISION) -> Path:
     """The suite's dataset folder, generating it first when it is missing or unfinished."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite '{suite}'; known: {', '.join(SUITES)}")
-    root = suite_root(suite, seed)
+    generator_config(revision)
+    root = suite_root(suite, seed, revision)
     if (root / "dataset.json").exists():
         return root
     if progress:
         print(f"[h2g-bench] generating the '{suite}' suite into {root} (first use; cached afterwards)")
-    return build_dataset(root, suite, seed, workers=workers or max(1, (os.cpu_count() or 1)), progress=progress)
+    return build_dataset(root, suite, seed, workers=workers or max(1, (os.cpu_count() or 1)), progress=progress,
+                         revision=revision)
