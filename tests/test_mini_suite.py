@@ -103,12 +103,14 @@ def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
 
 
 @pytest.mark.slow
-def test_revision_2_still_rebuilds_byte_for_byte(mini, tmp_path):
+def test_revision_2_still_rebuilds_byte_for_byte(tmp_path):
     """Listed revisions stay reproducible after later generator changes (two cheap units rebuilt)."""
     from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
 
-    if mini.meta.get("generator", {}).get("revision") != 2:
-        pytest.skip("this mini is not revision 2")
+    root = Path.home() / ".cache" / "h2g-bench" / "datasets" / suite_root("mini", revision=2).name
+    if not (root / "dataset.json").exists():
+        pytest.skip(f"revision 2 of mini is not generated at {root}")
+    mini = Dataset(root)
     units = [u for u in plan_units(SUITES["mini"]) if u.object_id in {"train-0001", "val-0005"}]
     recs = run_units(units, tmp_path, REVISIONS[2])
     rows = [r for rec in recs for r in rec["rows"]]
