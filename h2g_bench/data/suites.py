@@ -65,7 +65,8 @@ from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
 REVISIONS: dict[int, GeneratorConfig] = {
     2: GeneratorConfig(),
     3: GeneratorConfig(flip_aware_grasps=True, end_pose_candidates=12, hand_fit_jacobian="analytic",
-                       hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5),
+                       hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5,
+                       eval_extra_attempts=54),  # the tighter imitation needs more takes of a hard case
 }
 GENERATOR_REVISION = 2  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
