@@ -68,7 +68,7 @@ REVISIONS: dict[int, GeneratorConfig] = {
                        hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5,
                        eval_extra_attempts=54),  # the tighter imitation needs more takes of a hard case
 }
-GENERATOR_REVISION = 2  # the default revision: the one the shipped checkpoints and committed rows used
+GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
 TEST_OBJECTS = 40
