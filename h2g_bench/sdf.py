@@ -35,7 +35,6 @@ class GridSDF:
         extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
         return (d + extra).reshape(p.shape[:-1])
 
-
     def gradient(self, points: np.ndarray) -> np.ndarray:
         """∇d at the points (…, 3): the exact derivative of the trilinear interpolation ``__call__`` uses.
 

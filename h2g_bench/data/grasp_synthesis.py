@@ -124,17 +124,17 @@ def _centre_contact(hand: HandModel, pose: HandPose, T: np.ndarray, grasp: Grasp
     return T, pose
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def _left_jacobian(w: np.ndarray) -> np.ndarray:
     """J_l(ω) of SO(3): d(exp(ω)·v)/dω = −[exp(ω)·v]× · J_l(ω)."""
     th = float(np.sqrt(w @ w))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    K = _skew(w)
     if th < 1e-6:
         return np.eye(3) + 0.5 * K + (K @ K) / 6.0
     return np.eye(3) + (1.0 - np.cos(th)) / th**2 * K + (th - np.sin(th)) / th**3 * (K @ K)
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 JACOBIANS = ("numeric", "analytic")
