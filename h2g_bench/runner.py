@@ -21,7 +21,6 @@ import math
 import os
 import platform
 import signal
-import subprocess
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -34,6 +33,7 @@ import numpy as np
 from h2g_bench import __version__
 from h2g_bench.data.generator import derive_seed
 from h2g_bench.plan import PlanError
+from h2g_bench.vcs import code_commit
 
 STATUSES = ("ok", "method_error", "timeout", "ik_failure", "sim_error")
 TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
@@ -61,17 +61,6 @@ class RunSpec:
 
     def key(self, episode_id: str, checkpoint_hash: str) -> str:
         return "|".join([self.name, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)])
-
-
-@functools.lru_cache(maxsize=1)
-def git_commit() -> str:
-    try:
-        root = Path(__file__).resolve().parent.parent
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
-        return out.stdout.strip() if out.returncode == 0 else ""
-    except Exception:
-        return ""
 
 
 @functools.lru_cache(maxsize=1)
@@ -141,7 +130,7 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
         "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
         "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
         "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
-        "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"], "git_commit": git_commit(),
+        "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"], "git_commit": code_commit(),
         **{f"version_{k}": v for k, v in versions().items()},
     }
     t0 = time.perf_counter()

@@ -67,3 +67,25 @@ def test_gym_make_without_a_prior_import(smoke_root):
     out = subprocess.run([sys.executable, "-c", code, str(smoke_root)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().startswith("test-")
+
+
+def test_commit_of_names_the_commit_and_marks_local_changes(tmp_path):
+    """Rows and checkpoints record the code's commit; a run on edited code must not pass as that commit."""
+    import shutil
+
+    from h2g_bench.vcs import commit_of
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    assert commit_of(tmp_path) == ""  # not a checkout (a wheel install): nothing is claimed
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(tmp_path)]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / "a.py").write_text("x = 1\n")
+    subprocess.run([*git, "add", "a.py"], check=True)
+    subprocess.run([*git, "commit", "-qm", "a"], check=True)
+    sha = subprocess.run([*git, "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert commit_of(tmp_path) == sha
+    (tmp_path / "new.txt").write_text("untracked files are not the code\n")
+    assert commit_of(tmp_path) == sha
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert commit_of(tmp_path) == sha + "+dirty"

@@ -13,13 +13,13 @@ import datetime as _dt
 import json
 import shlex
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 from h2g_bench import __version__
 from h2g_bench.data.io import Dataset
+from h2g_bench.vcs import code_commit
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -34,19 +34,6 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[k.strip()] = v
     return out
-
-
-def git_commit() -> str:
-    """Short commit of the code that trained, ``+dirty`` when the working tree had changes."""
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5,
-                                cwd=here).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=here).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return f"{commit}+dirty" if commit and dirty else commit
 
 
 def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset: str = "cpu",
@@ -72,7 +59,7 @@ def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset
         else " ".join(shlex.quote(a) for a in sys.argv),
         "seed": cfg.seed, "suite": suite, "dataset": ds.name, "dataset_hash": ds.hash, "split": split,
         "split_hash": ds.split_hash(split),
-        "episodes": len(episodes), "h2g_bench": __version__, "git_commit": git_commit(),
+        "episodes": len(episodes), "h2g_bench": __version__, "git_commit": code_commit(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     m = cls(cfg)
