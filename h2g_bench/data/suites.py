@@ -60,8 +60,8 @@ from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
 #    the hand fit uses its closed-form Jacobian and more iterations, and the UMI operator imitates the
 #    hand more closely: centres within 8 mm, smaller path deviations — the calibration that brings the
 #    retained pairs to the paper's similarity (benchmarks/generator_revisions.py, 12 objects of `full`:
-#    mean 0.957 / median 0.958; revision 2: 0.940 / 0.941). Not yet the default: the shipped
-#    checkpoints and committed rows are revision 2 until they are rebuilt on it (tools/rebuild_results.py).
+#    mean 0.957 / median 0.958; revision 2: 0.940 / 0.941). The default: every shipped checkpoint
+#    and committed row was rebuilt on it (tools/rebuild_results.py); the default moves only that way.
 REVISIONS: dict[int, GeneratorConfig] = {
     2: GeneratorConfig(),
     3: GeneratorConfig(flip_aware_grasps=True, end_pose_candidates=12, hand_fit_jacobian="analytic",
