@@ -6,10 +6,16 @@ import functools
 import subprocess
 from pathlib import Path
 
+# What counts as the code. Results (leaderboard/runs) and shipped weights (methods/*/checkpoints) are
+# tracked too, but a rebuild rewrites them file by file: counting them would mark every row and every
+# checkpoint after the first as produced by edited code. Weights have their own checkpoint_hash.
+CODE_PATHS = (":(top)h2g_bench", ":(top)methods", ":(top)envs", ":(top)pyproject.toml",
+              ":(top,exclude,glob)methods/*/checkpoints/**")
+
 
 @functools.lru_cache(maxsize=1)
 def code_commit() -> str:
-    """Short commit of the installed source tree, ``+dirty`` when tracked files differ from it.
+    """Short commit of the installed source tree, ``+dirty`` when its code differs from it.
 
     Empty when the package does not run from a git checkout (a wheel install). Cached: a process
     scores many rows with the same code, and asking git once per row would dominate small runs.
@@ -24,8 +30,8 @@ def commit_of(here: Path) -> str:
                                 timeout=5, cwd=here)
         if commit.returncode != 0:
             return ""
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS],
+                               capture_output=True, text=True, timeout=5, cwd=here).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
     sha = commit.stdout.strip()

@@ -69,8 +69,9 @@ def test_gym_make_without_a_prior_import(smoke_root):
     assert out.stdout.strip().startswith("test-")
 
 
-def test_commit_of_names_the_commit_and_marks_local_changes(tmp_path):
-    """Rows and checkpoints record the code's commit; a run on edited code must not pass as that commit."""
+def test_commit_of_names_the_commit_and_marks_edited_code(tmp_path):
+    """Rows and checkpoints record the code's commit; a run on edited code must not pass as that commit,
+    while rewriting results and shipped weights (what a rebuild does) is not an edit of the code."""
     import shutil
 
     from h2g_bench.vcs import commit_of
@@ -78,14 +79,24 @@ def test_commit_of_names_the_commit_and_marks_local_changes(tmp_path):
     if shutil.which("git") is None:
         pytest.skip("git is not installed")
     assert commit_of(tmp_path) == ""  # not a checkout (a wheel install): nothing is claimed
+    files = {"h2g_bench/a.py": "x = 1\n", "methods/m/checkpoints/c/model.pt": "w\n",
+             "leaderboard/runs/r.jsonl": "{}\n", "methods/m/method.py": "y = 1\n"}
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(text)
     git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(tmp_path)]
     subprocess.run([*git, "init", "-q"], check=True)
-    (tmp_path / "a.py").write_text("x = 1\n")
-    subprocess.run([*git, "add", "a.py"], check=True)
+    subprocess.run([*git, "add", "."], check=True)
     subprocess.run([*git, "commit", "-qm", "a"], check=True)
     sha = subprocess.run([*git, "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True).stdout.strip()
-    assert commit_of(tmp_path) == sha
+    inside = tmp_path / "h2g_bench"  # the package asks from its own folder
+    assert commit_of(inside) == sha
     (tmp_path / "new.txt").write_text("untracked files are not the code\n")
-    assert commit_of(tmp_path) == sha
-    (tmp_path / "a.py").write_text("x = 2\n")
-    assert commit_of(tmp_path) == sha + "+dirty"
+    (tmp_path / "methods/m/checkpoints/c/model.pt").write_text("retrained\n")
+    (tmp_path / "leaderboard/runs/r.jsonl").write_text('{"rerun": 1}\n')
+    assert commit_of(inside) == sha
+    (tmp_path / "methods/m/method.py").write_text("y = 2\n")
+    assert commit_of(inside) == sha + "+dirty"
+    subprocess.run([*git, "checkout", "-q", "methods/m/method.py"], check=True)
+    (tmp_path / "h2g_bench/a.py").write_text("x = 2\n")
+    assert commit_of(inside) == sha + "+dirty"
