@@ -37,6 +37,9 @@ from h2g_bench.vcs import code_commit
 
 STATUSES = ("ok", "method_error", "timeout", "ik_failure", "sim_error")
 TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
+# Where and when a row was computed, not what it says: a rerun on a later commit that leaves the
+# numbers unchanged is the same result (``code_commit`` flags edited code for a reader, not for equality).
+CIRCUMSTANCE_FIELDS = TIMING_FIELDS + ("git_commit",)
 
 
 class EpisodeTimeout(Exception):
@@ -329,5 +332,5 @@ def _still_valid(rows: list[dict[str, Any]], spec: RunSpec,
 
 
 def comparable(row: dict[str, Any]) -> dict[str, Any]:
-    """A row without its wall-clock fields (what must be identical across reruns and worker counts)."""
-    return {k: v for k, v in row.items() if k not in TIMING_FIELDS}
+    """A row without its wall-clock and commit fields (what must be identical across reruns and worker counts)."""
+    return {k: v for k, v in row.items() if k not in CIRCUMSTANCE_FIELDS}

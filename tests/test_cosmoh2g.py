@@ -81,12 +81,16 @@ def _keyframe_error(m, episodes):
 @pytest.mark.slow
 def test_tiny_model_overfits_a_handful_of_episodes(smoke, tmp_path):
     episodes = [smoke.load(i) for i in smoke.episode_ids("train")[:4]]
-    m = CosmoH2G(CosmoH2G.make_config("tiny", steps_stage1=300, steps_stage2=150, lr=2e-3, **TINY))
+    # 1,000 Stage I steps: on revision 3's smoke data (more flips) 300 steps left the keyframes 5.6 cm
+    # off and the loss at 0.41 of its start; at 1,000 they are 1.8 cm off (revision 2: 0.8 cm).
+    m = CosmoH2G(CosmoH2G.make_config("tiny", steps_stage1=1000, steps_stage2=150, lr=2e-3, **TINY))
     before = _keyframe_error(m, episodes)
     m.fit(episodes, workdir=tmp_path, resume=False, progress=False)
     for stage, log in (("stage1", tmp_path / "stage1.log.csv"), ("stage2", tmp_path / "stage2.log.csv")):
         losses = [float(r.split(",")[1]) for r in log.read_text().splitlines()[1:]]
-        assert losses[-1] < losses[0] / 3, (stage, losses[0], losses[-1])
+        # each logged value is a 25-step mean; the end is averaged over the last 3 because a
+        # diffusion loss at random noise levels still swings by ±20 % between log points
+        assert np.mean(losses[-3:]) < losses[0] / 3, (stage, losses[0], losses[-3:])
     after = _keyframe_error(m, episodes)
     assert after < 0.04 and after < before / 3, (before, after)  # keypoints within a few cm of the targets
 

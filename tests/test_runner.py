@@ -40,6 +40,13 @@ def test_one_and_two_workers_give_identical_rows(smoke, tmp_path):
     assert all(r["status"] == "ok" and r["success"] for r in a)
 
 
+def test_comparable_ignores_when_and_at_which_commit_a_row_was_computed():
+    row = {"episode_id": "e", "success": True, "ts": 0.9, "git_commit": "abc", "plan_s": 1.0, "finished_at": "t"}
+    later = {**row, "git_commit": "def+dirty", "plan_s": 2.5, "finished_at": "u"}
+    assert comparable(row) == comparable(later) == {"episode_id": "e", "success": True, "ts": 0.9}
+    assert comparable(row) != comparable({**row, "ts": 0.8})
+
+
 def test_killed_run_resumes_to_the_same_rows(smoke, tmp_path):
     eps = smoke.episode_ids("test")
     spec = _spec(smoke, "faulty_methods:Replay")
