@@ -42,6 +42,23 @@ TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_a
 CIRCUMSTANCE_FIELDS = TIMING_FIELDS + ("git_commit",)
 
 
+DEFAULT_RUN_SEED = 0  # the seed of `h2g-bench run` without --seed, and of RunSpec
+
+
+def episode_seed(run_seed: int, episode_id: str) -> int:
+    """The seed a run gives one episode: its method's ``rng`` draws from it, and (mod 2³¹) the executor.
+
+    Derived from the episode id, not from its place in a queue, so rows do not depend on worker count
+    or order; the generator's physical validation (revision 4) replays with the same executor seed.
+    """
+    return derive_seed(run_seed, episode_id)
+
+
+def executor_seed(run_seed: int, episode_id: str) -> int:
+    """The simulator / IK seed of an episode in a run (MuJoCo and numpy's legacy seeding take 32 bits)."""
+    return episode_seed(run_seed, episode_id) % (2**31)
+
+
 class EpisodeTimeout(Exception):
     pass
 
@@ -51,7 +68,7 @@ class RunSpec:
     method: str
     suite: str
     split: str
-    seed: int = 0
+    seed: int = DEFAULT_RUN_SEED
     checkpoint: str | None = None
     dataset_root: str = ""
     timeout_s: float = 300.0
@@ -126,7 +143,7 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
 
     ds, method, env = _worker_state(spec)
     ep = ds.load(episode_id)
-    ep_seed = derive_seed(spec.seed, episode_id)
+    ep_seed = episode_seed(spec.seed, episode_id)
     ck = checkpoint_hash_of(method)
     row: dict[str, Any] = {
         "key": spec.key(episode_id, ck), "method": spec.name, "checkpoint_hash": ck, "suite": spec.suite,
@@ -156,7 +173,7 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
             timings["plan_s"] = time.perf_counter() - t0
             if status == "ok":
                 try:
-                    res = execute(env, plan, ep, seed=ep_seed % (2**31))
+                    res = execute(env, plan, ep, seed=executor_seed(spec.seed, episode_id))
                     status, error, metrics, arm = res.status, res.error, res.metrics, res.arm
                     timings.update(res.timings)
                     if not np.all(np.isfinite(res.trajectory["object_poses"][-1])):

@@ -117,14 +117,14 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
     good = {derive_seed(unit.seed, 0, i, 0) for i in range(4)} | {derive_seed(unit.seed, 0, 4, 3)}
     seen = []
 
-    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_):
+    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
         seen.append(seed)
         if seed not in good:
             raise Rejected("no reachable flip motion")
         return template
 
     monkeypatch.setattr(suites, "generate_episode", fake_generate)
-    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh: {"valid": True, "success": True})
+    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
     rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
     assert [r["episode_id"] for r in rec["rows"]] == [f"test-000-{i:02d}" for i in range(5)]
     assert [r["attempt"] for r in rec["rows"]] == [0, 0, 0, 0, 3]
@@ -208,8 +208,87 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
 
     assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
     assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
+    # revision 4 = revision 3 and the three changes that keep flips and validate as a run replays
+    changed = {k for k, v in REVISIONS[4].to_json().items() if REVISIONS[3].to_json()[k] != v}
+    assert changed == {"flip_face", "motion_per_slot", "validation_replay"}
     assert generator_config() == REVISIONS[GENERATOR_REVISION]
     assert suite_root("mini", 0, 3).name == "h2g-synth-mini-v1-g3-seed0"
     assert suite_root("mini", 0, 2) != suite_root("mini", 0, 3)
     with pytest.raises(ValueError, match="unknown generator revision 9"):
         ensure_suite("smoke", revision=9)
+
+
+# ----------------------------------------------------------------------------- revision 4
+def test_slot_motions_follow_the_mix_and_exist_only_in_revision_4():
+    from collections import Counter
+
+    from h2g_bench.data.suites import REVISIONS, slot_motion
+
+    units = plan_units(SUITES["mini"])
+    assert all(slot_motion(u, i, REVISIONS[3]) is None for u in units[:5] for i in range(len(u.slots)))
+    kinds = [slot_motion(u, i, REVISIONS[4]) for u in units for i in range(len(u.slots))]
+    assert kinds == [slot_motion(u, i, REVISIONS[4]) for u in units for i in range(len(u.slots))]  # seeded
+    share = {k: n / len(kinds) for k, n in Counter(kinds).items()}
+    for k, p in REVISIONS[4].motion_mix.items():  # 435 slots: 4 binomial standard deviations
+        assert abs(share[k] - p) < 4 * np.sqrt(p * (1 - p) / len(kinds)), (k, share)
+
+
+@pytest.mark.parametrize("revision", [3, 4])
+def test_every_take_of_a_slot_asks_for_the_slots_motion_in_revision_4(tmp_path, monkeypatch, revision):
+    """A failed flip take is taken again as a flip (revision 4), not redrawn as any motion; the
+    validation replays as a default oracle run will (revision 4) or with executor seed 0 (earlier)."""
+    import h2g_bench.data.suites as suites
+    from h2g_bench.data.suites import REVISIONS, EpisodeSlot, ObjectUnit, _run_unit, slot_motion
+
+    template = _one_episode(3)
+    cfg = REVISIONS[revision]
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    unit = ObjectUnit("test-000", "necessities", 11, tuple(EpisodeSlot("test", demo, "exo_topdown", True)
+                                                          for _ in range(6)))
+    asked: dict[str, list] = {}
+    replayed: list[bool] = []
+
+    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
+        asked.setdefault(ep_id, []).append(kind)
+        if len(asked[ep_id]) < 3:  # two rejected takes, then one kept
+            raise Rejected("no reachable flip motion")
+        return template
+
+    def fake_replay(ep, mesh, as_run=True):
+        replayed.append(as_run)
+        return {"valid": True, "success": True}
+
+    monkeypatch.setattr(suites, "generate_episode", fake_generate)
+    monkeypatch.setattr(suites, "oracle_replay", fake_replay)
+    rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
+    assert len(rec["rows"]) == 6
+    for s_idx in range(6):
+        ep_id = f"test-000-{s_idx:02d}"
+        assert asked[ep_id] == [slot_motion(unit, s_idx, cfg)] * 3
+    # as_run: replayed as `h2g-bench run --method oracle` will (test_runner checks that it is)
+    assert replayed == [revision == 4] * 6
+    if revision == 4:
+        assert set(sum(asked.values(), [])) <= set(cfg.motion_mix)
+
+
+def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():
+    from h2g_bench.data.generator import flip_face, grasps_fitting_face
+
+    for seed in range(40):  # an object with a face that no grasp fits after a flip from face 0
+        fam, mesh = make_object("toys", np.random.default_rng(seed))
+        obj = ObjectAsset.build("obj", "toys", fam, mesh, seed)
+        fits = {k: grasps_fitting_face(obj, obj.grasps, k) for k in range(1, len(obj.stable))}
+        if obj.grasps and any(fits.values()) and not all(fits.values()):
+            break
+    else:
+        pytest.skip("no toy in 40 seeds with both fitting and unfitting faces")
+    landed = set()
+    for i in range(30):
+        k2, grasps = flip_face(obj, obj.grasps, 0, np.random.default_rng(i), "fitting")
+        assert k2 != 0 and fits[k2] and [id(g) for g in grasps] == [id(g) for g in fits[k2]]
+        landed.add(k2)
+    assert landed <= {k for k, f in fits.items() if f}
+    with pytest.raises(Rejected, match="both the start and the flipped pose"):
+        flip_face(obj, [], 0, np.random.default_rng(0), "fitting")
+    with pytest.raises(ValueError, match="flip_face"):
+        GeneratorConfig(flip_face="any")

@@ -103,16 +103,18 @@ def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
 
 
 @pytest.mark.slow
-def test_revision_2_still_rebuilds_byte_for_byte(tmp_path):
+@pytest.mark.parametrize("revision, objects", [(2, {"train-0001", "val-0005"}),
+                                               (3, {"train-0018", "val-0005"})])  # train-0018: 2 flips
+def test_listed_revisions_still_rebuild_byte_for_byte(tmp_path, revision, objects):
     """Listed revisions stay reproducible after later generator changes (two cheap units rebuilt)."""
     from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
 
-    root = Path.home() / ".cache" / "h2g-bench" / "datasets" / suite_root("mini", revision=2).name
+    root = Path.home() / ".cache" / "h2g-bench" / "datasets" / suite_root("mini", revision=revision).name
     if not (root / "dataset.json").exists():
-        pytest.skip(f"revision 2 of mini is not generated at {root}")
+        pytest.skip(f"revision {revision} of mini is not generated at {root}")
     mini = Dataset(root)
-    units = [u for u in plan_units(SUITES["mini"]) if u.object_id in {"train-0001", "val-0005"}]
-    recs = run_units(units, tmp_path, REVISIONS[2])
+    units = [u for u in plan_units(SUITES["mini"]) if u.object_id in objects]
+    recs = run_units(units, tmp_path, REVISIONS[revision])
     rows = [r for rec in recs for r in rec["rows"]]
     assert len(rows) == 7
     assert {r["episode_id"]: r["sha256"] for r in rows} == {r["episode_id"]: mini.rows[r["episode_id"]]["sha256"]

@@ -148,3 +148,16 @@ def test_ray_executor_gives_the_rows_of_the_local_pool(smoke, tmp_path):
     key = lambda r: r["episode_id"]  # noqa: E731
     assert [comparable(r) for r in sorted(a, key=key)] == [comparable(r) for r in sorted(b, key=key)]
     assert len(a) == len(eps)
+
+
+def test_default_physical_validation_replays_what_a_default_oracle_run_does(smoke, tmp_path):
+    """oracle_replay's default (as_run) replays as the runner executes, so the validation of
+    revision 4 checks exactly what `h2g-bench run --method oracle` will execute, to the last bit."""
+    from h2g_bench.data.suites import oracle_replay
+
+    eps = smoke.episode_ids("test")[:3]
+    _, rows = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path, workers=1, progress=False)
+    for r in rows:
+        rec = oracle_replay(smoke.load(r["episode_id"]), smoke.mesh(r["object_id"]))
+        assert (rec["status"], rec["success"], rec["arm"]) == (r["status"], r["success"], r["arm"])
+        assert rec["topa_deg"] == r["topa_deg"]

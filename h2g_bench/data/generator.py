@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from h2g_bench.data.grasp_synthesis import HandGrasp, choose_grasp_type, place_hand
+from h2g_bench.data.grasp_synthesis import JACOBIANS, HandGrasp, choose_grasp_type, place_hand
 from h2g_bench.data.hand import HandModel, HandPose, open_pose
 from h2g_bench.data.motion import FPS, deviate_poses, min_jerk, object_path, resample_poses, time_warp
 from h2g_bench.data.observe import (
@@ -105,10 +105,29 @@ class GeneratorConfig:
     # For a flip, choose the target resting face first and grasp only where the hand still fits after
     # the flip (as a person does). Off in generator revision 2 (the shipped data); see _plan_task.
     flip_aware_grasps: bool = False
+    # Which face a flip lands on. "random" (revisions 2, 3): any other stable face, so a flip whose
+    # face no start grasp fits is rejected (371 takes on revision 3's mini) and the take is redrawn.
+    # "fitting": a face, by resting probability, that some start grasp still fits after the flip.
+    flip_face: str = "random"
+    # Whether the motion kind belongs to the slot (revision 4: a demonstrator asked to flip tries the
+    # flip again) or to the take (revisions 2, 3): a failed flip take was redrawn as any kind, and as
+    # flips fail most, the kept share of flips fell to 12.8 % of training episodes against 40 % drawn.
+    motion_per_slot: bool = False
+    # How the physical validation replays a take: "seed0" (revisions 2, 3: executor seed 0) or
+    # "as_run" (as a default `h2g-bench run --method oracle` will: the episode's executor seed, which
+    # drives the IK's random restarts, and the runner's plan check). Only "as_run" guarantees that the
+    # default run replays what was validated (suites.oracle_replay).
+    validation_replay: str = "seed0"
     end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
     # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see place_hand)
     hand_fit_jacobian: str = "numeric"
     hand_fit_max_nfev: int = 25
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("flip_face", ("random", "fitting")), ("validation_replay", ("seed0", "as_run")),
+                              ("hand_fit_jacobian", JACOBIANS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
 
     def to_json(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -258,6 +277,29 @@ def grasps_fitting_face(obj: ObjectAsset, grasps: list[Grasp], k: int) -> list[G
     return [g for g in grasps if table_feasible_grasps(O, [g])]
 
 
+def flip_face(obj: ObjectAsset, grasps: list[Grasp], k1: int, rng: np.random.Generator,
+              rule: str = "random") -> tuple[int, list[Grasp]]:
+    """The face a flip from face ``k1`` lands on, and the grasps of ``grasps`` that fit both faces.
+
+    ``rule`` is :attr:`GeneratorConfig.flip_face`; raises :class:`Rejected` when the chosen face
+    ("random") or every other face ("fitting") leaves no grasp.
+    """
+    others = [k for k in range(len(obj.stable)) if k != k1]
+    if rule == "fitting":
+        fits = {k: grasps_fitting_face(obj, grasps, k) for k in others}
+        others = [k for k in others if fits[k]]
+        if not others:
+            raise Rejected("no grasp usable at both the start and the flipped pose")
+        p = obj.stable_prob[others] / obj.stable_prob[others].sum()
+        k2 = int(others[int(rng.choice(len(others), p=p))])
+        return k2, fits[k2]
+    k2 = int(rng.choice(others))
+    fitting = grasps_fitting_face(obj, grasps, k2)
+    if not fitting:
+        raise Rejected("no grasp usable at both the start and the flipped pose")
+    return k2, fitting
+
+
 def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
                cfg: GeneratorConfig) -> _Task:
     """Start pose, grasp, hand placement and a reachable motion of the requested kind."""
@@ -270,10 +312,7 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
         raise Rejected("no grasp approachable from above or the side at the start pose")
     k2_flip = None
     if cfg.flip_aware_grasps and kind == "flip" and len(obj.stable) > 1:
-        k2_flip = int(rng.choice([k for k in range(len(obj.stable)) if k != k1]))
-        feasible = grasps_fitting_face(obj, feasible, k2_flip)
-        if not feasible:
-            raise Rejected("no grasp usable at both the start and the flipped pose")
+        k2_flip, feasible = flip_face(obj, feasible, k1, rng, cfg.flip_face)
     arm = "left" if xy1[1] >= 0 else "right"
     # grasps the robot can reach at the start (a demonstrator imitating within the robot's reach)
     reachable: list[Grasp] = []
@@ -365,17 +404,28 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
 
 
 
+def draw_motion(cfg: GeneratorConfig, rng: np.random.Generator) -> str:
+    """A motion kind in the proportions of ``cfg.motion_mix``."""
+    kinds = list(cfg.motion_mix)
+    return kinds[int(rng.choice(len(kinds), p=np.array([cfg.motion_mix[k] for k in kinds])))]
+
+
 def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episode_id: str, seed: int,
-                     cfg: GeneratorConfig) -> Episode:
-    """One paired episode, or :class:`Rejected` with the reason."""
+                     cfg: GeneratorConfig, kind: str | None = None) -> Episode:
+    """One paired episode, or :class:`Rejected` with the reason.
+
+    ``kind`` (a key of ``cfg.motion_mix``) fixes the requested motion; otherwise the take draws it.
+    """
     rng = np.random.default_rng(seed)
     if not obj.grasps:
         raise Rejected("no antipodal grasp on this object")
     hand = HandModel(demo.hand_length, demo.side, cfg.hand_points, seed=derive_seed(seed, "hand"))
     mass = float(obj.mesh.volume * 1000.0)
 
-    kinds = list(cfg.motion_mix)
-    kind = kinds[int(rng.choice(len(kinds), p=np.array([cfg.motion_mix[k] for k in kinds])))]
+    drawn = draw_motion(cfg, rng)  # drawn even when fixed, so the take's later draws stay where they were
+    if kind is not None and kind not in cfg.motion_mix:
+        raise ValueError(f"unknown motion kind '{kind}'; known: {', '.join(cfg.motion_mix)}")
+    kind = kind or drawn
     task, reason = None, ""
     for _ in range(cfg.task_tries):
         try:

@@ -27,7 +27,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,7 @@ from h2g_bench.data.generator import (
     ObjectAsset,
     Rejected,
     derive_seed,
+    draw_motion,
     generate_episode,
 )
 from h2g_bench.data.io import (
@@ -68,6 +69,9 @@ REVISIONS: dict[int, GeneratorConfig] = {
                        hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5,
                        eval_extra_attempts=54),  # the tighter imitation needs more takes of a hard case
 }
+# Revision 4: the flips the motion mix asks for are kept (a slot's motion is fixed across its takes,
+# and a flip lands on a face that a start grasp fits), and validation replays with the run's seed.
+REVISIONS[4] = replace(REVISIONS[3], flip_face="fitting", motion_per_slot=True, validation_replay="as_run")
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
@@ -180,15 +184,25 @@ def _categories(n: int, seed: int) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- validation
-def oracle_replay(ep, mesh) -> dict[str, Any]:
-    """Replay the paired UMI trajectory on the simulated robot; the physical-validation record."""
+def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
+    """Replay the paired UMI trajectory on the simulated robot; the physical-validation record.
+
+    ``as_run``: replay exactly as a default `h2g-bench run --method oracle` will — the executor seed
+    the run gives this episode (it drives the IK's random restarts) and the runner's plan check before
+    execute's own (the SO(3) re-projection is not bit-idempotent, and contact physics amplifies 1e-16
+    into 1e-3°). Otherwise executor seed 0 and one check: how revisions 2 and 3 were validated.
+    """
     from h2g_bench.envs.place import PlaceEnv
     from h2g_bench.plan import umi_plan
+    from h2g_bench.runner import DEFAULT_RUN_SEED, executor_seed
     from h2g_bench.sim.executor import execute
 
+    plan, seed = umi_plan(ep), 0
+    if as_run:
+        plan, seed = plan.validate(), executor_seed(DEFAULT_RUN_SEED, ep.id)
     env = PlaceEnv(episodes=[ep.id])
     try:
-        res = execute(env, umi_plan(ep), ep, seed=0, mesh=mesh)
+        res = execute(env, plan, ep, seed=seed, mesh=mesh)
     finally:
         env.close()
     m = res.metrics
@@ -199,6 +213,17 @@ def oracle_replay(ep, mesh) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- build
+def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig) -> str | None:
+    """The motion a slot asks for (``cfg.motion_per_slot``), or None where each take draws its own.
+
+    Drawn from the unit's seed and the slot's index only, so a replaced object keeps the slot's
+    motion and a test can recompute it.
+    """
+    if not cfg.motion_per_slot:
+        return None
+    return draw_motion(cfg, np.random.default_rng(derive_seed(unit.seed, s_idx, "motion")))
+
+
 def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, asset: ObjectAsset, mesh,
                family: str, root: Path, cfg: GeneratorConfig, attempts: range,
                rejected: dict[str, int]) -> dict[str, Any] | None:
@@ -207,15 +232,16 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
     Attempt ``a`` of a slot always draws from the same seed, so extending the range only adds takes.
     """
     ep_id = f"{unit.object_id}-{s_idx:02d}"
+    kind = slot_motion(unit, s_idx, cfg)
     for attempt in attempts:
         seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
         try:
-            ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg)
+            ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg, kind=kind)
         except Rejected as e:
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
             continue
-        replay = oracle_replay(ep, mesh)
+        replay = oracle_replay(ep, mesh, as_run=cfg.validation_replay == "as_run")
         ep.extra["oracle_replay"] = replay
         if slot.validate and not replay["valid"]:
             rejected["oracle replay failed"] = rejected.get("oracle replay failed", 0) + 1
