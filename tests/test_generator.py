@@ -274,20 +274,27 @@ def test_every_take_of_a_slot_asks_for_the_slots_motion_in_revision_4(tmp_path, 
 def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():
     from h2g_bench.data.generator import flip_face, grasps_fitting_face
 
-    for seed in range(40):  # an object with a face that no grasp fits after a flip from face 0
-        fam, mesh = make_object("toys", np.random.default_rng(seed))
-        obj = ObjectAsset.build("obj", "toys", fam, mesh, seed)
-        fits = {k: grasps_fitting_face(obj, obj.grasps, k) for k in range(1, len(obj.stable))}
-        if obj.grasps and any(fits.values()) and not all(fits.values()):
-            break
-    else:
-        pytest.skip("no toy in 40 seeds with both fitting and unfitting faces")
+    fam, mesh = make_object("toys", np.random.default_rng(0))
+    obj = ObjectAsset.build("obj", "toys", fam, mesh, 0)
+    assert len(obj.stable) >= 3
+    # the start grasps that do not fit face 1: a flip from face 0 must land elsewhere
+    unfit1 = {id(g) for g in obj.grasps} - {id(g) for g in grasps_fitting_face(obj, obj.grasps, 1)}
+    start = [g for g in obj.grasps if id(g) in unfit1]
+    fits = {k: grasps_fitting_face(obj, start, k) for k in range(1, len(obj.stable))}
+    assert start and not fits[1] and any(fits.values())
     landed = set()
     for i in range(30):
-        k2, grasps = flip_face(obj, obj.grasps, 0, np.random.default_rng(i), "fitting")
+        k2, grasps = flip_face(obj, start, 0, np.random.default_rng(i), "fitting")
         assert k2 != 0 and fits[k2] and [id(g) for g in grasps] == [id(g) for g in fits[k2]]
         landed.add(k2)
     assert landed <= {k for k, f in fits.items() if f}
+    rejected = 0  # the "random" rule of revisions 2 and 3 draws face 1 too, and rejects the take
+    for i in range(30):
+        try:
+            flip_face(obj, start, 0, np.random.default_rng(i), "random")
+        except Rejected:
+            rejected += 1
+    assert 0 < rejected < 30
     with pytest.raises(Rejected, match="both the start and the flipped pose"):
         flip_face(obj, [], 0, np.random.default_rng(0), "fitting")
     with pytest.raises(ValueError, match="flip_face"):
