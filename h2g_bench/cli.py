@@ -232,10 +232,10 @@ def build_parser() -> argparse.ArgumentParser:
     dsub = d.add_subparsers(dest="data_command", required=True)
     g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)",
                         description="Generate a suite's dataset into the cache (or --out); resumable. "
-                        "--data-revision picks a generator revision (a preset in h2g_bench.data.suites.REVISIONS): "
-                        "2, the default, is the data the shipped checkpoints and committed results were made "
-                        "on; 3 is calibrated to the paper's pair similarity, with flip-aware grasps and a "
-                        "faster hand fit.")
+                        "--data-revision picks a generator revision (a preset in h2g_bench.data.suites.REVISIONS, "
+                        "each described there and in the README's data section); the default is the revision "
+                        "the shipped checkpoints and committed results were made on (GENERATOR_REVISION). "
+                        "Every revision keeps its own cache folder and rebuilds byte for byte.")
     suite_args(g, dataset=False)
     g.add_argument("--workers", type=int, default=0, help="processes (default: min(2, cores))")
     g.add_argument("--out", help="output folder (default: the cache)")

@@ -11,13 +11,16 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
    carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.data.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
    within the robot's reach, only motions whose gripper poses the robot can follow are kept.
+   From revision 4 the motion belongs to the episode slot (a demonstrator asked for a flip repeats
+   the flip), which keeps the kept mix near ``motion_mix`` instead of drifting to easy motions.
 4. Paired UMI execution: its own pace (time warp), small smooth path and orientation deviations
    that vanish where the object rests (the paper keeps pairs whose start and end object poses agree).
 5. Pair filter: trajectory similarity of UMI TCP vs hand contact centre ≥ 0.9 (metric of
    :mod:`h2g_bench.metrics`).
 6. Observations (:mod:`h2g_bench.data.observe`): estimator-noised hand, 2-D object tracks, contact
    maps from the observed hand.
-7. Physical validation: the paired UMI trajectory is replayed on the simulated robot (the oracle).
+7. Physical validation: the paired UMI trajectory is replayed on the simulated robot (the oracle);
+   from revision 4 exactly as a default run will replay it (``validation_replay``).
 
 Everything is drawn from seeds derived from (base seed, object id, attempt), so the output does
 not depend on the number of worker processes.
