@@ -1,10 +1,12 @@
 """What each generator revision produces on the same objects: motion mix, pair similarity, yield, cost.
 
 Prints a table; not a test. Usage:
-    python benchmarks/generator_revisions.py [--objects 10] [--workers 2] [--revisions 2 3]
+    python benchmarks/generator_revisions.py [--objects 10] [--split train|test] [--first N] [--workers 2]
+        [--revisions 2 3]
         [--variant 'label:key=value,key=value' ...]
 
-Builds the same N training-object units of the ``full`` plan (objects that ``mini`` does not use) into
+Builds the same N training-object units of the ``full`` plan (objects that ``mini`` does not use; or,
+with ``--split test --first 0``, evaluation objects, which both suites share) into
 a temporary folder per revision (and per ``--variant``: a revision's preset with some fields changed,
 for calibration experiments) and reports the realised motion mix against the configured one, the
 rotation of flips, the retained pairs' similarity (the paper: mean 0.957, median 0.958), the share
@@ -48,12 +50,16 @@ def parse_variant(text: str) -> tuple[str, int, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--objects", type=int, default=10)
-    ap.add_argument("--first", type=int, default=100, help="index of the first training object of `full`")
+    ap.add_argument("--first", type=int, default=100, help="index of the first object of the split")
+    ap.add_argument("--split", choices=("train", "test"), default="train",
+                    help="train: training objects of `full` (no oracle filter); test: the evaluation objects "
+                         "(every case must pass the oracle, with the extra takes: the cost of `make run`)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--revisions", type=int, nargs="*", default=sorted(REVISIONS))
     ap.add_argument("--variant", action="append", default=[], help="label@revision:key=value,key=value")
     a = ap.parse_args()
-    names = {f"train-{i:04d}" for i in range(a.first, a.first + a.objects)}
+    names = ({f"train-{i:04d}" for i in range(a.first, a.first + a.objects)} if a.split == "train"
+             else {f"test-{i:03d}" for i in range(a.first, a.first + a.objects)})
     units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
     n_slots = sum(len(u.slots) for u in units)
     runs = [(f"revision {r}", REVISIONS[r]) for r in a.revisions]
@@ -62,7 +68,7 @@ def main() -> None:
         runs.append((label, dataclasses.replace(REVISIONS[rev], **over)))
     print(f"{len(units)} objects, {n_slots} slots; configured mix {GeneratorConfig().motion_mix}")
     print(f"{'generator':22s} {'kept':>5s} {'flip':>6s} {'in_plane':>8s} {'transfer':>8s} {'flip rot.':>9s} "
-          f"{'sim mean':>8s} {'median':>7s} {'flagged':>7s} {'s / ep':>6s}")
+          f"{'sim mean':>8s} {'median':>7s} {'flagged':>7s} {'s / ep':>6s} {'replaced':>8s}")
     print(f"{'paper':22s} {'':>5s} {'':>6s} {'':>8s} {'':>8s} {'':>9s} {0.957:8.3f} {0.958:7.3f}")
     for label, cfg in runs:
         recs, sec = build(units, cfg, a.workers)
@@ -74,8 +80,9 @@ def main() -> None:
         sim = np.array([float(r["pair_similarity"]) for r in rows]) if rows else np.array([np.nan])
         fails = 100 * sum(r["flagged"] == "1" for r in rows) / n
         cpu = sum(rec["seconds"] for rec in recs)
+        replaced = sum(rec["rejected"].get("object replaced", 0) for rec in recs)
         print(f"{label:22s} {len(rows):5d} {share['flip']:5.1f}% {share['in_plane']:7.1f}% {share['transfer']:7.1f}% "
-              f"{med:>9s} {sim.mean():8.3f} {np.median(sim):7.3f} {fails:6.1f}% {cpu / n:6.1f}", flush=True)
+              f"{med:>9s} {sim.mean():8.3f} {np.median(sim):7.3f} {fails:6.1f}% {cpu / n:6.1f} {replaced:8d}", flush=True)
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ def episode_seed(run_seed: int, episode_id: str) -> int:
     """The seed a run gives one episode: its method's ``rng`` draws from it, and (mod 2³¹) the executor.
 
     Derived from the episode id, not from its place in a queue, so rows do not depend on worker count
-    or order; the generator's physical validation (revision 4) replays with the same executor seed.
+    or order; the generator's physical validation can replay with the same one (validation_replay="as_run").
     """
     return derive_seed(run_seed, episode_id)
 

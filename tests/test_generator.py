@@ -208,9 +208,9 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
 
     assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
     assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
-    # revision 4 = revision 3 and the three changes that keep flips and validate as a run replays
-    changed = {k for k, v in REVISIONS[4].to_json().items() if REVISIONS[3].to_json()[k] != v}
-    assert changed == {"flip_face", "motion_per_slot", "validation_replay"}
+    # the options measured against revision 3 and not (yet) adopted are off in every listed revision
+    assert all(c.flip_face == "random" and c.slot_motion_takes == 0 and c.validation_replay == "seed0"
+               for c in REVISIONS.values())
     assert generator_config() == REVISIONS[GENERATOR_REVISION]
     assert suite_root("mini", 0, 3).name == "h2g-synth-mini-v1-g3-seed0"
     assert suite_root("mini", 0, 2) != suite_root("mini", 0, 3)
@@ -218,30 +218,37 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
         ensure_suite("smoke", revision=9)
 
 
-# ----------------------------------------------------------------------------- revision 4
-def test_slot_motions_follow_the_mix_and_exist_only_in_revision_4():
+# ----------------------------------------------------------------------------- options measured for a next revision
+SLOT_MOTION = GeneratorConfig(slot_motion_takes=3)  # experiments' settings; no listed revision uses them
+AS_RUN = GeneratorConfig(validation_replay="as_run")
+
+
+def test_slot_motions_follow_the_mix_and_exist_only_where_asked_for():
     from collections import Counter
 
     from h2g_bench.data.suites import REVISIONS, slot_motion
 
     units = plan_units(SUITES["mini"])
-    assert all(slot_motion(u, i, REVISIONS[3]) is None for u in units[:5] for i in range(len(u.slots)))
-    kinds = [slot_motion(u, i, REVISIONS[4]) for u in units for i in range(len(u.slots))]
-    assert kinds == [slot_motion(u, i, REVISIONS[4]) for u in units for i in range(len(u.slots))]  # seeded
+    assert all(slot_motion(u, i, REVISIONS[r]) is None for r in REVISIONS for u in units[:5]
+               for i in range(len(u.slots)))
+    kinds = [slot_motion(u, i, SLOT_MOTION) for u in units for i in range(len(u.slots))]
+    assert kinds == [slot_motion(u, i, SLOT_MOTION) for u in units for i in range(len(u.slots))]  # seeded
+    assert all(slot_motion(u, i, SLOT_MOTION, attempt=3) is None for u in units[:5] for i in range(len(u.slots)))
     share = {k: n / len(kinds) for k, n in Counter(kinds).items()}
-    for k, p in REVISIONS[4].motion_mix.items():  # 435 slots: 4 binomial standard deviations
+    for k, p in SLOT_MOTION.motion_mix.items():  # 435 slots: 4 binomial standard deviations
         assert abs(share[k] - p) < 4 * np.sqrt(p * (1 - p) / len(kinds)), (k, share)
 
 
-@pytest.mark.parametrize("revision", [3, 4])
-def test_every_take_of_a_slot_asks_for_the_slots_motion_in_revision_4(tmp_path, monkeypatch, revision):
-    """A failed flip take is taken again as a flip (revision 4), not redrawn as any motion; the
-    validation replays as a default oracle run will (revision 4) or with executor seed 0 (earlier)."""
+@pytest.mark.parametrize("setting", ["revision 3", "as run", "slot motion"])
+def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, monkeypatch, setting):
+    """With ``slot_motion_takes`` a failed flip take is taken again as a flip (the first 3 takes), not
+    redrawn as any motion at once; the validation replays as a default oracle run will ("as_run")
+    or with executor seed 0 (revisions 2 and 3)."""
     import h2g_bench.data.suites as suites
     from h2g_bench.data.suites import REVISIONS, EpisodeSlot, ObjectUnit, _run_unit, slot_motion
 
     template = _one_episode(3)
-    cfg = REVISIONS[revision]
+    cfg = {"revision 3": REVISIONS[3], "as run": AS_RUN, "slot motion": SLOT_MOTION}[setting]
     demo = Demonstrator("D01", "adult_male", 0.19)
     unit = ObjectUnit("test-000", "necessities", 11, tuple(EpisodeSlot("test", demo, "exo_topdown", True)
                                                           for _ in range(6)))
@@ -250,7 +257,7 @@ def test_every_take_of_a_slot_asks_for_the_slots_motion_in_revision_4(tmp_path, 
 
     def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
         asked.setdefault(ep_id, []).append(kind)
-        if len(asked[ep_id]) < 3:  # two rejected takes, then one kept
+        if len(asked[ep_id]) < 5:  # four rejected takes, then one kept
             raise Rejected("no reachable flip motion")
         return template
 
@@ -264,11 +271,12 @@ def test_every_take_of_a_slot_asks_for_the_slots_motion_in_revision_4(tmp_path, 
     assert len(rec["rows"]) == 6
     for s_idx in range(6):
         ep_id = f"test-000-{s_idx:02d}"
-        assert asked[ep_id] == [slot_motion(unit, s_idx, cfg)] * 3
+        kind = slot_motion(unit, s_idx, cfg)
+        # the first 3 takes ask for the slot's motion, later ones draw their own (None)
+        assert asked[ep_id] == ([kind] * 3 + [None] * 2 if setting == "slot motion" else [None] * 5)
+        assert (kind in cfg.motion_mix) if setting == "slot motion" else kind is None
     # as_run: replayed as `h2g-bench run --method oracle` will (test_runner checks that it is)
-    assert replayed == [revision == 4] * 6
-    if revision == 4:
-        assert set(sum(asked.values(), [])) <= set(cfg.motion_mix)
+    assert replayed == [setting == "as run"] * 6
 
 
 def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():

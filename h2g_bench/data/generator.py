@@ -11,8 +11,8 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
    carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.data.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
    within the robot's reach, only motions whose gripper poses the robot can follow are kept.
-   From revision 4 the motion belongs to the episode slot (a demonstrator asked for a flip repeats
-   the flip), which keeps the kept mix near ``motion_mix`` instead of drifting to easy motions.
+   Each take draws its motion, so the kept mix drifts from ``motion_mix`` to the motions that
+   succeed most (``slot_motion_takes`` fixes a slot's first takes; measured, not used: see there).
 4. Paired UMI execution: its own pace (time warp), small smooth path and orientation deviations
    that vanish where the object rests (the paper keeps pairs whose start and end object poses agree).
 5. Pair filter: trajectory similarity of UMI TCP vs hand contact centre ≥ 0.9 (metric of
@@ -20,7 +20,7 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
 6. Observations (:mod:`h2g_bench.data.observe`): estimator-noised hand, 2-D object tracks, contact
    maps from the observed hand.
 7. Physical validation: the paired UMI trajectory is replayed on the simulated robot (the oracle);
-   from revision 4 exactly as a default run will replay it (``validation_replay``).
+   optionally exactly as a default run will replay it (``validation_replay``; no revision uses it yet).
 
 Everything is drawn from seeds derived from (base seed, object id, attempt), so the output does
 not depend on the number of worker processes.
@@ -112,10 +112,14 @@ class GeneratorConfig:
     # face no start grasp fits is rejected (371 takes on revision 3's mini) and the take is redrawn.
     # "fitting": a face, by resting probability, that some start grasp still fits after the flip.
     flip_face: str = "random"
-    # Whether the motion kind belongs to the slot (revision 4: a demonstrator asked to flip tries the
-    # flip again) or to the take (revisions 2, 3): a failed flip take was redrawn as any kind, and as
-    # flips fail most, the kept share of flips fell to 12.8 % of training episodes against 40 % drawn.
-    motion_per_slot: bool = False
+    # How many takes of a slot ask for the slot's own motion (slot_motion) before later takes draw
+    # their own. 0 (revisions 2, 3): every take draws, so a failed flip was redrawn as any motion, and
+    # as flips fail most the kept flips fell to 12.8 % of training episodes against 40 % asked for.
+    # >0 (for experiments: no listed revision uses it): a demonstrator asked to flip tries the flip
+    # again. Measured, and why it is off: with every take fixed, mini's evaluation objects test-001
+    # and test-005 were replaced 5 times and kept 2 and 3 of 8 cases; with 3 takes, 8 evaluation
+    # objects kept 5 flips instead of 4 at +33 % CPU per episode and left one case empty.
+    slot_motion_takes: int = 0
     # How the physical validation replays a take: "seed0" (revisions 2, 3: executor seed 0) or
     # "as_run" (as a default `h2g-bench run --method oracle` will: the episode's executor seed, which
     # drives the IK's random restarts, and the runner's plan check). Only "as_run" guarantees that the

@@ -27,7 +27,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -69,9 +69,10 @@ REVISIONS: dict[int, GeneratorConfig] = {
                        hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5,
                        eval_extra_attempts=54),  # the tighter imitation needs more takes of a hard case
 }
-# Revision 4: the flips the motion mix asks for are kept (a slot's motion is fixed across its takes,
-# and a flip lands on a face that a start grasp fits), and validation replays with the run's seed.
-REVISIONS[4] = replace(REVISIONS[3], flip_face="fitting", motion_per_slot=True, validation_replay="as_run")
+# No revision 4 yet. Measured on the 8 evaluation objects test-000…007 (64 cases;
+# benchmarks/generator_revisions.py --split test --first 0 --objects 8): revision 3 with
+# flip_face="fitting" and validation_replay="as_run" kept 63 cases (one left empty: the fixed split
+# sizes fail), 3.2 % flips against revision 3's 6.2 %, and replaced 12 objects against 5.
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
@@ -213,13 +214,13 @@ def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- build
-def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig) -> str | None:
-    """The motion a slot asks for (``cfg.motion_per_slot``), or None where each take draws its own.
+def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int = 0) -> str | None:
+    """The motion take ``attempt`` of a slot asks for, or None where the take draws its own.
 
-    Drawn from the unit's seed and the slot's index only, so a replaced object keeps the slot's
-    motion and a test can recompute it.
+    The first ``cfg.slot_motion_takes`` takes ask for the slot's motion, drawn from the unit's seed
+    and the slot's index only, so a replaced object keeps the slot's motion and a test can recompute it.
     """
-    if not cfg.motion_per_slot:
+    if attempt >= cfg.slot_motion_takes:
         return None
     return draw_motion(cfg, np.random.default_rng(derive_seed(unit.seed, s_idx, "motion")))
 
@@ -232,11 +233,11 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
     Attempt ``a`` of a slot always draws from the same seed, so extending the range only adds takes.
     """
     ep_id = f"{unit.object_id}-{s_idx:02d}"
-    kind = slot_motion(unit, s_idx, cfg)
     for attempt in attempts:
         seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
         try:
-            ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg, kind=kind)
+            ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg,
+                                  kind=slot_motion(unit, s_idx, cfg, attempt))
         except Rejected as e:
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
