@@ -307,3 +307,31 @@ def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():
         flip_face(obj, [], 0, np.random.default_rng(0), "fitting")
     with pytest.raises(ValueError, match="flip_face"):
         GeneratorConfig(flip_face="any")
+
+
+def test_a_placement_pairs_the_hand_and_the_umi_only_within_the_imitation_bound():
+    """place_demonstration_grasp is the planner's placement step; the funnel benchmark reads its reasons."""
+    import dataclasses
+
+    from h2g_bench.data.generator import place_demonstration_grasp
+    from h2g_bench.data.hand import HandModel
+    from h2g_bench.data.suites import REVISIONS
+
+    obj = _toy_asset()
+    hand = HandModel(0.18)
+    O1 = obj.resting_pose(0, 0.0, (0.45, 0.0))
+    mass = float(obj.mesh.volume * 1000.0)
+    loose, strict = (dataclasses.replace(REVISIONS[3], max_centre_offset=b) for b in (1.0, 0.0))
+    seen = set()
+    for i, g in enumerate(obj.grasps[:12]):
+        a = place_demonstration_grasp(obj, hand, g, O1, mass, np.random.default_rng(i), loose)
+        b = place_demonstration_grasp(obj, hand, g, O1, mass, np.random.default_rng(i), strict)
+        seen.add(a.failure)
+        assert a.failure in ("", "hand fit", "no contact") and b.failure in ("centre offset", "hand fit", "no contact")
+        if a.ok:  # same draws, same fit: only the bound differs
+            assert b.failure == "centre offset" and not b.ok
+            assert np.allclose(a.grasp.T_obj_tcp, b.grasp.T_obj_tcp)
+            # the offset is the contact centre seen from the UMI grasp's frame
+            T = a.grasp.T_obj_tcp
+            assert np.allclose(T[:3, :3] @ a.offset + T[:3, 3], a.contact_obj)
+    assert "" in seen  # at least one of the 12 grasps pairs under the loose bound

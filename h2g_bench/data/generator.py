@@ -307,6 +307,47 @@ def flip_face(obj: ObjectAsset, grasps: list[Grasp], k1: int, rng: np.random.Gen
     return k2, fitting
 
 
+@dataclass
+class Placement:
+    """The demonstrator's hand on one start grasp and the UMI grasp that imitates it.
+
+    ``failure`` is "" when both can be paired, else why not: "hand fit" (no hand pose holds the
+    grasp's contacts without penetrating), "no contact" or "centre offset" (the UMI's centre stays
+    further than ``max_centre_offset`` from the hand's contact centre).
+    """
+
+    failure: str
+    hand_grasp: HandGrasp | None = None
+    grasp: Grasp | None = None
+    contact_obj: np.ndarray | None = None
+    offset: np.ndarray | None = None  # hand contact centre − UMI TCP, in the UMI grasp's frame (m)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failure
+
+
+def place_demonstration_grasp(obj: ObjectAsset, hand: HandModel, grasp: Grasp, O1: np.ndarray, mass: float,
+                              rng: np.random.Generator, cfg: GeneratorConfig) -> Placement:
+    """Place the hand on ``grasp`` (object at pose ``O1``), then move the UMI grasp onto its contact centre."""
+    gtype = choose_grasp_type(grasp.width, mass, rng)
+    hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points,
+                    jacobian=cfg.hand_fit_jacobian, max_nfev=cfg.hand_fit_max_nfev)
+    if hg is None:
+        return Placement("hand fit")
+    hand_pts_obj = transform_points(hg.T_obj_hand, hand.points(hg.pose))
+    c_obj = hand_contact_centre(hand_pts_obj, obj.points)
+    if c_obj is None:
+        return Placement("no contact", hg)
+    snapped = table_feasible_grasps(O1, [_snap_grasp_to_contact(obj, grasp, c_obj)])
+    grasp = snapped[0] if snapped else grasp
+    offset = grasp.T_obj_tcp[:3, :3].T @ (c_obj - grasp.T_obj_tcp[:3, 3])
+    # the operator's imitation is only as close as the two grasps' centres: pairs whose
+    # centres differ by more than this cannot pass the similarity filter, so stop early
+    failure = "" if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset else "centre offset"
+    return Placement(failure, hg, grasp, c_obj, offset)
+
+
 def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
                cfg: GeneratorConfig) -> _Task:
     """Start pose, grasp, hand placement and a reachable motion of the requested kind."""
@@ -332,28 +373,15 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
     if not reachable:
         raise Rejected("no grasp reachable by either arm at the start pose")
     # -- hand on the same contact region; then the UMI imitates the hand's contact centre ----
-    hg: HandGrasp | None = None
-    for grasp in reachable:
-        gtype = choose_grasp_type(grasp.width, mass, rng)
-        hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points,
-                        jacobian=cfg.hand_fit_jacobian, max_nfev=cfg.hand_fit_max_nfev)
-        if hg is None:
-            continue
-        hand_pts_obj = transform_points(hg.T_obj_hand, hand.points(hg.pose))
-        c_obj = hand_contact_centre(hand_pts_obj, obj.points)
-        if c_obj is None:
-            hg = None
-            continue
-        snapped = table_feasible_grasps(O1, [_snap_grasp_to_contact(obj, grasp, c_obj)])
-        grasp = snapped[0] if snapped else grasp
-        W1 = O1 @ grasp.T_obj_tcp
-        # the operator's imitation is only as close as the two grasps' centres: pairs whose
-        # centres differ by more than this cannot pass the similarity filter, so stop early
-        if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset:
+    placed = None
+    for candidate in reachable:
+        placed = place_demonstration_grasp(obj, hand, candidate, O1, mass, rng, cfg)
+        if placed.ok:
             break
-        hg = None
-    if hg is None:
+    if placed is None or not placed.ok:
         raise Rejected("hand placement failed")
+    hg, grasp, c_obj = placed.hand_grasp, placed.grasp, placed.contact_obj
+    W1 = O1 @ grasp.T_obj_tcp
 
     # -- end pose: flip, in-plane rotation or transfer ------------------------------------
     others = [k for k in range(len(obj.stable)) if k != k1]

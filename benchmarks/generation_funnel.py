@@ -1,0 +1,112 @@
+"""Where the generator's takes die, per requested motion: why the kept motion mix drifts from ``motion_mix``.
+
+Prints tables; not a test. Usage:
+    python benchmarks/generation_funnel.py [--objects 8] [--split test|train] [--first 0] [--tasks 30]
+        [--revision 3] [--kinds flip in_plane transfer] [--set key=value ...]
+
+For each object of the chosen units of the ``full`` plan (default: the first 8 evaluation objects,
+which every suite shares) it plans ``--tasks`` tasks of each motion kind with the generator's own
+planner (start pose, grasp, hand placement, reachable motion; no demonstration, no validation) and
+tallies how each ended. A second table follows every hand placement the planner attempted
+(:func:`h2g_bench.data.generator.place_demonstration_grasp`): how often the hand fit fails, and how
+far the hand's contact centre lies from the UMI's jaw centre, along the jaws' closing axis (x) and
+across it (y–z), against ``max_centre_offset``. ``--set`` changes fields of the revision's preset
+(values parsed as Python literals), e.g. ``--set max_centre_offset=0.012``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import collections
+import dataclasses
+import time
+
+import numpy as np
+
+import h2g_bench  # noqa: F401
+from h2g_bench.data import generator as gen
+from h2g_bench.data.hand import HandModel
+from h2g_bench.data.objects import make_object
+from h2g_bench.data.suites import REVISIONS, SUITES, plan_units
+
+
+class _Recorder:
+    """Wraps the planner's placement step to keep every attempt's outcome."""
+
+    def __init__(self) -> None:
+        self.placements: list[gen.Placement] = []
+        self._inner = gen.place_demonstration_grasp
+
+    def __call__(self, *args, **kwargs) -> gen.Placement:
+        p = self._inner(*args, **kwargs)
+        self.placements.append(p)
+        return p
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--objects", type=int, default=8)
+    ap.add_argument("--split", choices=("train", "test"), default="test")
+    ap.add_argument("--first", type=int, default=0, help="index of the first object of the split")
+    ap.add_argument("--tasks", type=int, default=30, help="tasks planned per object and motion kind")
+    ap.add_argument("--revision", type=int, default=max(REVISIONS))
+    ap.add_argument("--kinds", nargs="*", default=["flip", "in_plane", "transfer"])
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = ap.parse_args()
+    over = {k.strip(): ast.literal_eval(v.strip()) for k, _, v in (kv.partition("=") for kv in a.set)}
+    cfg = dataclasses.replace(REVISIONS[a.revision], **over)
+    names = ({f"train-{i:04d}" for i in range(a.first, a.first + a.objects)} if a.split == "train"
+             else {f"test-{i:03d}" for i in range(a.first, a.first + a.objects)})
+    units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
+    assets = []
+    for u in units:  # the object a unit builds first (a unit replaces it only if too few cases fill)
+        family, mesh = make_object(u.category, np.random.default_rng(gen.derive_seed(u.seed, "mesh", 0)))
+        assets.append((u, gen.ObjectAsset.build(u.object_id, u.category, family, mesh,
+                                                gen.derive_seed(u.seed, "asset", 0), cfg.object_points)))
+    print(f"revision {a.revision}{' with ' + ', '.join(a.set) if a.set else ''}; {len(units)} {a.split} objects, "
+          f"{a.tasks} tasks each per motion; max_centre_offset {1000 * cfg.max_centre_offset:.0f} mm")
+    rec = _Recorder()
+    gen.place_demonstration_grasp = rec
+    try:
+        for kind in a.kinds:
+            outcomes: collections.Counter[str] = collections.Counter()
+            rec.placements.clear()
+            t0 = time.perf_counter()
+            for u, asset in assets:
+                demo = u.slots[0].demonstrator
+                hand = HandModel(demo.hand_length, demo.side, cfg.hand_points, seed=gen.derive_seed(u.seed, "hand"))
+                mass = float(asset.mesh.volume * 1000.0)
+                for t in range(a.tasks):
+                    rng = np.random.default_rng(gen.derive_seed(u.seed, "funnel", kind, t))
+                    try:
+                        task = gen._plan_task(asset, hand, kind, mass, rng, cfg)
+                        outcomes[f"planned: {task.kind}"] += 1
+                    except gen.Rejected as e:
+                        outcomes[str(e)] += 1
+            n = sum(outcomes.values())
+            print(f"\nrequested {kind}: {n} tasks, {time.perf_counter() - t0:.0f} s")
+            for reason, c in outcomes.most_common():
+                print(f"  {100 * c / n:5.1f} %  {c:5d}  {reason}")
+            _placement_table(rec.placements)
+    finally:
+        gen.place_demonstration_grasp = rec._inner
+
+
+def _placement_table(placements: list[gen.Placement]) -> None:
+    n = len(placements)
+    if not n:
+        return
+    fails = collections.Counter(p.failure or "paired" for p in placements)
+    print(f"  hand placements tried: {n}; " + ", ".join(f"{k} {100 * v / n:.1f} %" for k, v in fails.most_common()))
+    off = np.array([p.offset for p in placements if p.offset is not None]) * 1000
+    if len(off):
+        x, yz, tot = np.abs(off[:, 0]), np.linalg.norm(off[:, 1:], axis=1), np.linalg.norm(off, axis=1)
+        q = (25, 50, 75)
+        print("  contact centre − UMI centre (mm), quartiles: "
+              f"along the jaws {np.percentile(x, q).round(1)}, across {np.percentile(yz, q).round(1)}, "
+              f"total {np.percentile(tot, q).round(1)}")
+
+
+if __name__ == "__main__":
+    main()
