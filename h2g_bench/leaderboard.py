@@ -82,6 +82,12 @@ TABLE_MAP: dict[tuple[int, str], Cell] = {
 # Rows of our own (not in the paper) shown under Table 2: the suite's reference methods.
 EXTRA_ROWS = {2: [("Oracle (paired UMI replay; upper bound)", Cell("oracle")),
                   ("Rule-based retargeting (Phantom-style)", Cell("retarget"))]}
+# The row fields each split is also broken down by (CSV rows with group "field=value"): the two
+# generalisation splits by what they vary, the test split by the demonstrated motion, because the
+# paper's claim is about complex spatial movement and the suite's motion mix is uneven (README, data).
+GROUP_FIELDS: dict[str, tuple[str, ...]] = {"test": ("motion",), "hand-scale": ("demonstrator",),
+                                            "viewpoint": ("viewpoint",)}
+MOTION_ORDER = ("flip", "in_plane", "transfer")
 METRICS = (("GOA_deg", "GOA↓ (°)", 2), ("SR_pct", "SR↑ (%)", 2), ("TS", "TS↑", 4), ("TOPA_deg", "TOPA↓ (°)", 2))
 
 
@@ -146,9 +152,10 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame(columns=CSV_COLUMNS)
     for (method, suite, split), g in df.groupby(["method", "suite", "split"], sort=True):
         out.append({"method": method, "suite": suite, "split": split, "group": "all", **summarize(g)})
-        field = {"hand-scale": "demonstrator", "viewpoint": "viewpoint"}.get(split)
-        if field:
-            for val, gg in g.groupby(field, sort=True):
+        for field in GROUP_FIELDS.get(split, ()):
+            if field not in g:  # rows written before the field was recorded (tools/backfill_rows.py adds it)
+                continue
+            for val, gg in g.groupby(field, sort=True):  # rows without a value are in "all" only
                 out.append({"method": method, "suite": suite, "split": split, "group": f"{field}={val}",
                             **summarize(gg)})
     return pd.DataFrame(out, columns=CSV_COLUMNS)
@@ -219,7 +226,48 @@ def render_tables(agg: pd.DataFrame, suite: str) -> tuple[str, str]:
             tex.write(" & ".join(_tex(x) for x in [name, n] + cells + pap) + " \\\\\n")
         md.write("\n")
         tex.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
+    _render_motion_table(agg, suite, md, tex)
     return md.getvalue(), tex.getvalue()
+
+
+def _motion_methods() -> list[tuple[str, str]]:
+    """(display name, method) in the tables' order, each method once under its first name."""
+    seen: dict[str, str] = {}
+    for table in sorted(TABLE_TITLES):
+        rows = [(name, cell) for (t, name), cell in TABLE_MAP.items() if t == table] + EXTRA_ROWS.get(table, [])
+        for name, cell in rows:
+            if cell.split == "test" and cell.group_field is None:
+                seen.setdefault(cell.method, name)
+    return [(name, method) for method, name in seen.items()]
+
+
+def _render_motion_table(agg: pd.DataFrame, suite: str, md: io.StringIO, tex: io.StringIO) -> None:
+    """Test-split SR and GOA per demonstrated motion (ours only: the paper gives no such breakdown)."""
+    test = agg[(agg["suite"] == suite) & (agg["split"] == "test") & agg["group"].str.startswith("motion=")]
+    if test.empty:
+        return
+    found = sorted(test["group"].str.removeprefix("motion=").unique(),
+                   key=lambda m: (MOTION_ORDER.index(m) if m in MOTION_ORDER else len(MOTION_ORDER), m))
+    title = "By demonstrated motion — test split (ours; the paper reports no per-motion numbers)"
+    md.write(f"## {title}\n\n")
+    md.write("SR↑ (%) and GOA↓ (°) with 95% intervals over the test cases of each motion; n: cases. Few cases "
+             "give wide intervals: read them before reading a ranking.\n\n")
+    head = ["Method"] + [f"{m} {x}" for m in found for x in ("n", "SR↑ (%)", "GOA↓ (°)")]
+    md.write("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
+    tex.write(f"\n\\begin{{table}}[t]\\centering\\small\n\\caption{{{_tex(title)}}}\n")
+    tex.write("\\begin{tabular}{l " + "rcc" * len(found) + "}\n\\toprule\n")
+    tex.write(" & ".join(_tex(h) for h in head) + " \\\\\n\\midrule\n")
+    for name, method in _motion_methods():
+        line = [name]
+        for m in found:
+            row = _lookup(agg, Cell(method, "test", "motion", m), suite)
+            line += ["0" if row is None else str(int(row["n"])), _fmt(row, "SR_pct", 2), _fmt(row, "GOA_deg", 2)]
+        if all(x == "not run" for x in line[2::3]):
+            continue
+        md.write("| " + " | ".join(line) + " |\n")
+        tex.write(" & ".join(_tex(x) for x in line) + " \\\\\n")
+    md.write("\n")
+    tex.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
 
 
 def _tex(s: str) -> str:

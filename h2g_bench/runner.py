@@ -136,6 +136,19 @@ def checkpoint_hash_of(method: Any) -> str:
     return fn() if callable(fn) else ""
 
 
+TASK_FIELDS = ("motion", "rotation_deg")
+
+
+def episode_task_fields(ep: Any) -> dict[str, Any]:
+    """What the demonstrated task asked for, so results can be split by it (the leaderboard's motion groups).
+
+    ``motion`` is the generator's kind (flip / in_plane / transfer; "recorded" for imported episodes)
+    and ``rotation_deg`` the object's total rotation; None where an episode does not say.
+    """
+    rot = ep.extra.get("rotation_deg")
+    return {"motion": ep.extra.get("motion"), "rotation_deg": None if rot is None else float(rot)}
+
+
 def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
     """Plan, execute and score one episode; always returns a row (never raises for a method's fault)."""
     from h2g_bench.scoring import score_episode
@@ -150,7 +163,8 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
         "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
         "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
         "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
-        "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"], "git_commit": code_commit(),
+        **episode_task_fields(ep), "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"],
+        "git_commit": code_commit(),
         **{f"version_{k}": v for k, v in versions().items()},
     }
     t0 = time.perf_counter()
@@ -290,7 +304,8 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
             if progress:
                 print(f"[h2g-bench] {len(stale)} rows of {path.name} were computed on other episode contents or "
                       f"another checkpoint: set aside in {path.with_suffix('.stale.jsonl').name}, recomputing")
-        if len(raw_lines) != len(existing) or stale:
+        keep, upgraded = _add_task_fields(keep, spec)
+        if len(raw_lines) != len(existing) or stale or upgraded:
             _repair(path, keep)
         existing = keep
     done = {(r["episode_id"]) for r in existing}
@@ -325,6 +340,18 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
                 take(row)
     bar.close()
     return path, rows
+
+
+def _add_task_fields(rows: list[dict[str, Any]], spec: RunSpec) -> tuple[list[dict[str, Any]], bool]:
+    """Rows kept on resume, with the task fields of :func:`episode_task_fields` that rows written before
+    they were recorded lack (read from the very episode file the row scored, which resume has checked)."""
+    from h2g_bench.data.io import Dataset
+
+    if all(k in r for r in rows for k in TASK_FIELDS):
+        return rows, False
+    ds = Dataset(spec.dataset_root)
+    return [r if all(k in r for k in TASK_FIELDS) else {**r, **episode_task_fields(ds.load(r["episode_id"]))}
+            for r in rows], True
 
 
 def _still_valid(rows: list[dict[str, Any]], spec: RunSpec,

@@ -93,6 +93,24 @@ def test_resume_recomputes_rows_of_changed_episodes_or_other_weights(smoke, tmp_
     assert sorted(r["episode_id"] for r in set_aside) == sorted(r["episode_id"] for r in rows[:2])
 
 
+def test_rows_record_the_demonstrated_motion_and_resume_adds_it_to_older_rows(smoke, tmp_path):
+    eps = smoke.episode_ids("test")[:2]
+    spec = _spec(smoke, "oracle")
+    path, full = run(spec, episodes=eps, out=tmp_path, progress=False)
+    for r in full:
+        extra = smoke.load(r["episode_id"]).extra
+        assert r["motion"] == extra["motion"] in ("flip", "in_plane", "transfer")
+        assert r["rotation_deg"] == pytest.approx(extra["rotation_deg"])
+    older = [{k: v for k, v in r.items() if k not in ("motion", "rotation_deg")} | {"plan_s": 123.0} for r in full]
+    path.write_text("".join(json.dumps(r) + "\n" for r in older))  # rows from before the fields existed
+    _, resumed = run(spec, episodes=eps, out=tmp_path, resume=True, progress=False)
+    key = lambda r: r["episode_id"]  # noqa: E731
+    assert [comparable(r) for r in sorted(resumed, key=key)] == [comparable(r) for r in sorted(full, key=key)]
+    on_disk = read_rows(path)
+    assert all(r["plan_s"] == 123.0 for r in on_disk)  # filled in from the episodes, not recomputed
+    assert [r["motion"] for r in sorted(on_disk, key=key)] == [r["motion"] for r in sorted(full, key=key)]
+
+
 def _fixed_rows():
     rows = []
     for i in range(10):
@@ -100,7 +118,7 @@ def _fixed_rows():
                      "episode_id": f"e{i}", "seed": 0, "status": "ok" if i < 9 else "method_error",
                      "success": i < 8, "goa_deg": float(i) if i < 9 else None, "ts": 0.9 if i < 9 else 0.0,
                      "topa_deg": 10.0 + i, "demonstrator": "adult_male", "viewpoint": "exo_topdown",
-                     "plan_s": 0.1, "total_s": 1.0})
+                     "motion": "flip" if i < 3 else "in_plane", "plan_s": 0.1, "total_s": 1.0})
     return rows
 
 
@@ -116,6 +134,25 @@ def test_table_rendering_from_fixed_rows_matches_expected_text(tmp_path):
     assert "| 7.53 | 83.87 | 0.9672 | 10.27 |" in line  # the paper's numbers beside ours
     assert "| MimicFunc | 0 | not run |" in md
     assert "\\toprule" in tex and "CosmoH2G & 10 & 4.00" in tex
+
+
+def test_test_split_is_broken_down_by_demonstrated_motion():
+    agg = aggregate(pd.DataFrame(_fixed_rows()))
+    flip = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "motion=flip")].iloc[0]
+    rest = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "motion=in_plane")].iloc[0]
+    assert (flip["n"], flip["SR_pct"], flip["GOA_deg"]) == (3, 100.0, 1.0)  # e0–e2
+    assert (rest["n"], rest["SR_pct"], rest["n_failed"]) == (7, 71.43, 1)  # e3–e7 succeed, e9 failed
+    md, tex = render_tables(agg, "mini")
+    section = md.split("## By demonstrated motion")[1]
+    head = next(ln for ln in section.splitlines() if ln.startswith("| Method"))
+    assert head.index("flip n") < head.index("in_plane n")  # flips first
+    line = next(ln for ln in section.splitlines() if ln.startswith("| CosmoH2G |"))
+    assert line.startswith(f"| CosmoH2G | 3 | 100.00 [{flip['SR_low']:.2f}, {flip['SR_high']:.2f}] | 1.00 [")
+    assert "| MimicFunc |" not in section  # methods without rows are left out of this table
+    assert "By demonstrated motion" in tex
+    older = pd.DataFrame([{k: v for k, v in r.items() if k != "motion"} for r in _fixed_rows()])
+    assert not aggregate(older)["group"].str.startswith("motion=").any()
+    assert "By demonstrated motion" not in render_tables(aggregate(older), "mini")[0]
 
 
 def test_leaderboard_regenerates_byte_for_byte(tmp_path):
