@@ -8,7 +8,8 @@ For each object of the chosen units of the ``full`` plan (default: the first 8 e
 which every suite shares) it plans ``--tasks`` tasks of each motion kind with the generator's own
 planner (start pose, grasp, hand placement, reachable motion; no demonstration, no validation) and
 tallies how each ended. A second table follows every hand placement the planner attempted
-(:func:`h2g_bench.data.generator.place_demonstration_grasp`): how often the hand fit fails, and how
+(:func:`h2g_bench.data.generator.place_demonstration_grasp`): how often the hand fit fails and why
+(:func:`h2g_bench.data.grasp_synthesis.fit_hand`), how often the imitation bound rejects, and how
 far the hand's contact centre lies from the UMI's jaw centre, along the jaws' closing axis (x) and
 across it (y–z), against ``max_centre_offset``. ``--set`` changes fields of the revision's preset
 (values parsed as Python literals), e.g. ``--set max_centre_offset=0.012``.
@@ -98,14 +99,23 @@ def _placement_table(placements: list[gen.Placement]) -> None:
     if not n:
         return
     fails = collections.Counter(p.failure or "paired" for p in placements)
-    print(f"  hand placements tried: {n}; " + ", ".join(f"{k} {100 * v / n:.1f} %" for k, v in fails.most_common()))
+    print(f"  hand placements tried: {n}")
+    for reason, c in fails.most_common():
+        print(f"    {100 * c / n:5.1f} %  {reason}")
     off = np.array([p.offset for p in placements if p.offset is not None]) * 1000
     if len(off):
         x, yz, tot = np.abs(off[:, 0]), np.linalg.norm(off[:, 1:], axis=1), np.linalg.norm(off, axis=1)
         q = (25, 50, 75)
         print("  contact centre − UMI centre (mm), quartiles: "
-              f"along the jaws {np.percentile(x, q).round(1)}, across {np.percentile(yz, q).round(1)}, "
+              f"along the jaws {np.percentile(x, q).round(1)}, across {np.percentile(yz, q).round(1)} "
+              f"(of which along the approach, signed: {np.percentile(off[:, 2], q).round(1)}), "
               f"total {np.percentile(tot, q).round(1)}")
+        by_type: dict[str, list[float]] = {}
+        for p in placements:
+            if p.offset is not None:
+                by_type.setdefault(p.hand_grasp.grasp_type, []).append(1000 * float(np.linalg.norm(p.offset)))
+        print("  median total offset by grasp type (mm): "
+              + ", ".join(f"{k} {np.median(v):.1f} (n={len(v)})" for k, v in sorted(by_type.items())))
 
 
 if __name__ == "__main__":

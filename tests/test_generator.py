@@ -327,7 +327,8 @@ def test_a_placement_pairs_the_hand_and_the_umi_only_within_the_imitation_bound(
         a = place_demonstration_grasp(obj, hand, g, O1, mass, np.random.default_rng(i), loose)
         b = place_demonstration_grasp(obj, hand, g, O1, mass, np.random.default_rng(i), strict)
         seen.add(a.failure)
-        assert a.failure in ("", "hand fit", "no contact") and b.failure in ("centre offset", "hand fit", "no contact")
+        assert a.failure in ("", "no contact") or a.failure.startswith("hand fit: ")
+        assert b.failure == a.failure or (a.ok and b.failure == "centre offset")
         if a.ok:  # same draws, same fit: only the bound differs
             assert b.failure == "centre offset" and not b.ok
             assert np.allclose(a.grasp.T_obj_tcp, b.grasp.T_obj_tcp)

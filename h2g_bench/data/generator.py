@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from h2g_bench.data.grasp_synthesis import JACOBIANS, HandGrasp, choose_grasp_type, place_hand
+from h2g_bench.data.grasp_synthesis import JACOBIANS, HandGrasp, choose_grasp_type, fit_hand
 from h2g_bench.data.hand import HandModel, HandPose, open_pose
 from h2g_bench.data.motion import FPS, deviate_poses, min_jerk, object_path, resample_poses, time_warp
 from h2g_bench.data.observe import (
@@ -126,7 +126,7 @@ class GeneratorConfig:
     # default run replays what was validated (suites.oracle_replay).
     validation_replay: str = "seed0"
     end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
-    # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see place_hand)
+    # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see fit_hand)
     hand_fit_jacobian: str = "numeric"
     hand_fit_max_nfev: int = 25
 
@@ -311,9 +311,10 @@ def flip_face(obj: ObjectAsset, grasps: list[Grasp], k1: int, rng: np.random.Gen
 class Placement:
     """The demonstrator's hand on one start grasp and the UMI grasp that imitates it.
 
-    ``failure`` is "" when both can be paired, else why not: "hand fit" (no hand pose holds the
-    grasp's contacts without penetrating), "no contact" or "centre offset" (the UMI's centre stays
-    further than ``max_centre_offset`` from the hand's contact centre).
+    ``failure`` is "" when both can be paired, else why not: "hand fit: …" (no hand pose holds the
+    grasp's contacts; the reason of :func:`~h2g_bench.data.grasp_synthesis.fit_hand`), "no contact" or
+    "centre offset" (the UMI's centre stays further than ``max_centre_offset`` from the hand's contact
+    centre).
     """
 
     failure: str
@@ -331,10 +332,10 @@ def place_demonstration_grasp(obj: ObjectAsset, hand: HandModel, grasp: Grasp, O
                               rng: np.random.Generator, cfg: GeneratorConfig) -> Placement:
     """Place the hand on ``grasp`` (object at pose ``O1``), then move the UMI grasp onto its contact centre."""
     gtype = choose_grasp_type(grasp.width, mass, rng)
-    hg = place_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points,
-                    jacobian=cfg.hand_fit_jacobian, max_nfev=cfg.hand_fit_max_nfev)
+    hg, why = fit_hand(hand, grasp, gtype, obj.sdf, rng, object_points=obj.points,
+                       jacobian=cfg.hand_fit_jacobian, max_nfev=cfg.hand_fit_max_nfev)
     if hg is None:
-        return Placement("hand fit")
+        return Placement(f"hand fit: {why}")
     hand_pts_obj = transform_points(hg.T_obj_hand, hand.points(hg.pose))
     c_obj = hand_contact_centre(hand_pts_obj, obj.points)
     if c_obj is None:

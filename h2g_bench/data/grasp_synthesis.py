@@ -142,7 +142,7 @@ JACOBIANS = ("numeric", "analytic")
 
 @dataclass
 class HandFit:
-    """The hand-fit least-squares problem of :func:`place_hand` (its own object so it can be tested)."""
+    """The hand-fit least-squares problem of :func:`fit_hand` (its own object so it can be tested)."""
 
     residuals: Callable[[np.ndarray], np.ndarray]
     jac: Callable[[np.ndarray], np.ndarray]
@@ -264,7 +264,23 @@ def hand_fit(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: 
 def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
                twist_deg: float = 15.0, object_points: np.ndarray | None = None, jacobian: str = "numeric",
                max_nfev: int = 25) -> HandGrasp | None:
+    """The hand on the grasp (see :func:`fit_hand`), or None where it cannot hold it."""
+    return fit_hand(hand, grasp, grasp_type, sdf, rng, twist_deg, object_points, jacobian, max_nfev)[0]
+
+
+# why fit_hand rejects a fit (the generation funnel benchmark counts them)
+FIT_PENETRATION = "penetrates deeper than soft tissue compresses"
+FIT_NO_THUMB = "the thumb does not touch"
+FIT_NO_OPPOSING = "no opposing finger touches"
+FIT_FAR = "a fingertip ends more than 25 mm from its contact"
+
+
+def fit_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
+             twist_deg: float = 15.0, object_points: np.ndarray | None = None, jacobian: str = "numeric",
+             max_nfev: int = 25) -> tuple[HandGrasp | None, str]:
     """Optimise wrist pose and finger closure so thumb and opposing fingers sit on the grasp contacts.
+
+    Returns (the hand grasp, "") or (None, why not: one of the ``FIT_*`` reasons).
 
     Least squares over (wrist rotation increment, wrist translation, closure of the thumb and of each
     opposing finger) with residuals: thumb pad → left contact, opposing pads → right contact, SDF
@@ -315,14 +331,16 @@ def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng
     P = transform_points(T, hand.points(final))
     d = sdf(P)
     if np.min(d) < -MAX_PENETRATION:  # deeper than soft tissue compresses: reject
-        return None
+        return None, FIT_PENETRATION
     touching = tuple(f for f in FINGER_ORDER if np.min(d[hand.finger_mask(f)]) < 0.004)
-    if "thumb" not in touching or not any(f in touching for f in opp):
-        return None
+    if "thumb" not in touching:
+        return None, FIT_NO_THUMB
+    if not any(f in touching for f in opp):
+        return None, FIT_NO_OPPOSING
     if object_points is not None:  # centre the demonstrated contact region on the grasp
         T, final = _centre_contact(hand, final, T, grasp, sdf, object_points, opp)
         R, t = T[:3, :3], T[:3, 3]
     J = hand.joints(final) @ R.T + t
     if max(np.linalg.norm(J[_TIP["thumb"]] - tgt_thumb), np.linalg.norm(_opposing_target(J, grasp_type) - tgt_opp)) > 0.025:
-        return None
-    return HandGrasp(grasp_type, T, final, touching)
+        return None, FIT_FAR
+    return HandGrasp(grasp_type, T, final, touching), ""
