@@ -153,7 +153,7 @@ def aggregate(df: pd.DataFrame) -> pd.DataFrame:
     for (method, suite, split), g in df.groupby(["method", "suite", "split"], sort=True):
         out.append({"method": method, "suite": suite, "split": split, "group": "all", **summarize(g)})
         for field in GROUP_FIELDS.get(split, ()):
-            if field not in g:  # rows written before the field was recorded (tools/backfill_rows.py adds it)
+            if field not in g:  # rows from before the field was recorded (a resumed run adds it)
                 continue
             for val, gg in g.groupby(field, sort=True):  # rows without a value are in "all" only
                 out.append({"method": method, "suite": suite, "split": split, "group": f"{field}={val}",

@@ -26,7 +26,7 @@ import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from h2g_bench import __version__
 from h2g_bench.data.generator import derive_seed
 from h2g_bench.plan import PlanError
 from h2g_bench.vcs import code_commit
+
+if TYPE_CHECKING:
+    from h2g_bench.data.io import Dataset
 
 STATUSES = ("ok", "method_error", "timeout", "ik_failure", "sim_error")
 TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
@@ -296,7 +299,10 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
         existing = []
     if resume and path.exists():
         raw_lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
-        keep, stale = _still_valid(existing, spec, checkpoint_hash)
+        from h2g_bench.data.io import Dataset
+
+        ds = Dataset(spec.dataset_root)
+        keep, stale = _still_valid(existing, ds, checkpoint_hash)
         if stale:
             # rows of changed episodes or of other weights are set aside (never deleted) and recomputed
             with open(path.with_suffix(".stale.jsonl"), "a") as f:
@@ -304,7 +310,7 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
             if progress:
                 print(f"[h2g-bench] {len(stale)} rows of {path.name} were computed on other episode contents or "
                       f"another checkpoint: set aside in {path.with_suffix('.stale.jsonl').name}, recomputing")
-        keep, upgraded = _add_task_fields(keep, spec)
+        keep, upgraded = _add_task_fields(keep, ds)
         if len(raw_lines) != len(existing) or stale or upgraded:
             _repair(path, keep)
         existing = keep
@@ -342,24 +348,18 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
     return path, rows
 
 
-def _add_task_fields(rows: list[dict[str, Any]], spec: RunSpec) -> tuple[list[dict[str, Any]], bool]:
+def _add_task_fields(rows: list[dict[str, Any]], ds: Dataset) -> tuple[list[dict[str, Any]], bool]:
     """Rows kept on resume, with the task fields of :func:`episode_task_fields` that rows written before
     they were recorded lack (read from the very episode file the row scored, which resume has checked)."""
-    from h2g_bench.data.io import Dataset
-
     if all(k in r for r in rows for k in TASK_FIELDS):
         return rows, False
-    ds = Dataset(spec.dataset_root)
     return [r if all(k in r for k in TASK_FIELDS) else {**r, **episode_task_fields(ds.load(r["episode_id"]))}
             for r in rows], True
 
 
-def _still_valid(rows: list[dict[str, Any]], spec: RunSpec,
+def _still_valid(rows: list[dict[str, Any]], ds: Dataset,
                  checkpoint_hash: str | None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Split rows into (still valid for the dataset and weights at hand, stale)."""
-    from h2g_bench.data.io import Dataset
-
-    ds = Dataset(spec.dataset_root)
+    """Split rows into (still valid for the dataset ``ds`` and the weights at hand, stale)."""
     keep, stale = [], []
     for r in rows:
         eid = r.get("episode_id")

@@ -188,19 +188,19 @@ def test_hand_fit_closed_form_jacobian_matches_central_differences(grasp_type):
 
 
 def test_both_hand_fit_jacobians_place_the_hand_on_the_grasp():
-    from h2g_bench.data.grasp_synthesis import place_hand
+    from h2g_bench.data.grasp_synthesis import fit_hand
     from h2g_bench.data.hand import HandModel
 
     obj = _toy_asset()
     hand = HandModel(0.18)
     placed = {}
     for jac, nfev in (("numeric", 25), ("analytic", 40)):
-        placed[jac] = [place_hand(hand, g, "pinch", obj.sdf, np.random.default_rng(i), object_points=obj.points,
-                                  jacobian=jac, max_nfev=nfev) for i, g in enumerate(obj.grasps[:12])]
+        placed[jac] = [fit_hand(hand, g, "pinch", obj.sdf, np.random.default_rng(i), object_points=obj.points,
+                                jacobian=jac, max_nfev=nfev)[0] for i, g in enumerate(obj.grasps[:12])]
     n = {k: sum(p is not None for p in v) for k, v in placed.items()}
     assert n["analytic"] >= max(1, n["numeric"] - 2)
     with pytest.raises(ValueError, match="jacobian"):
-        place_hand(hand, obj.grasps[0], "pinch", obj.sdf, np.random.default_rng(0), jacobian="exact")
+        fit_hand(hand, obj.grasps[0], "pinch", obj.sdf, np.random.default_rng(0), jacobian="exact")
 
 
 def test_generator_revisions_are_presets_with_their_own_cache_folder():

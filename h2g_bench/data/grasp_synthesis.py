@@ -261,13 +261,6 @@ def hand_fit(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: 
     return HandFit(residuals, jac, x0, (lb, ub), unpack, tgt_thumb, tgt_opp, active)
 
 
-def place_hand(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
-               twist_deg: float = 15.0, object_points: np.ndarray | None = None, jacobian: str = "numeric",
-               max_nfev: int = 25) -> HandGrasp | None:
-    """The hand on the grasp (see :func:`fit_hand`), or None where it cannot hold it."""
-    return fit_hand(hand, grasp, grasp_type, sdf, rng, twist_deg, object_points, jacobian, max_nfev)[0]
-
-
 # why fit_hand rejects a fit (the generation funnel benchmark counts them)
 FIT_PENETRATION = "penetrates deeper than soft tissue compresses"
 FIT_NO_THUMB = "the thumb does not touch"
