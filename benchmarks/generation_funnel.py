@@ -12,13 +12,12 @@ tallies how each ended. A second table follows every hand placement the planner 
 (:func:`h2g_bench.data.grasp_synthesis.fit_hand`), how often the imitation bound rejects, and how
 far the hand's contact centre lies from the UMI's jaw centre, along the jaws' closing axis (x) and
 across it (y–z), against ``max_centre_offset``. ``--set`` changes fields of the revision's preset
-(values parsed as Python literals), e.g. ``--set max_centre_offset=0.012``.
+(values parsed as JSON where they can be), e.g. ``--set max_centre_offset=0.012``.
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
 import collections
 import dataclasses
 import time
@@ -29,7 +28,8 @@ import h2g_bench  # noqa: F401
 from h2g_bench.data import generator as gen
 from h2g_bench.data.hand import HandModel
 from h2g_bench.data.objects import make_object
-from h2g_bench.data.suites import REVISIONS, SUITES, plan_units
+from h2g_bench.data.suites import REVISIONS, SUITES, object_id, plan_units
+from h2g_bench.learning.fit import parse_overrides
 
 
 class _Recorder:
@@ -55,10 +55,8 @@ def main() -> None:
     ap.add_argument("--kinds", nargs="*", default=["flip", "in_plane", "transfer"])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
-    over = {k.strip(): ast.literal_eval(v.strip()) for k, _, v in (kv.partition("=") for kv in a.set)}
-    cfg = dataclasses.replace(REVISIONS[a.revision], **over)
-    names = ({f"train-{i:04d}" for i in range(a.first, a.first + a.objects)} if a.split == "train"
-             else {f"test-{i:03d}" for i in range(a.first, a.first + a.objects)})
+    cfg = dataclasses.replace(REVISIONS[a.revision], **parse_overrides(a.set))
+    names = {object_id(a.split, i) for i in range(a.first, a.first + a.objects)}
     units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
     assets = []
     for u in units:  # the object a unit builds first (a unit replaces it only if too few cases fill)

@@ -24,7 +24,7 @@ import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
+from h2g_bench.data.suites import REVISIONS, SUITES, object_id, plan_units, run_units
 
 
 def build(units, cfg: GeneratorConfig, workers: int) -> tuple[list[dict], float]:
@@ -58,8 +58,7 @@ def main() -> None:
     ap.add_argument("--revisions", type=int, nargs="*", default=sorted(REVISIONS))
     ap.add_argument("--variant", action="append", default=[], help="label@revision:key=value,key=value")
     a = ap.parse_args()
-    names = ({f"train-{i:04d}" for i in range(a.first, a.first + a.objects)} if a.split == "train"
-             else {f"test-{i:03d}" for i in range(a.first, a.first + a.objects)})
+    names = {object_id(a.split, i) for i in range(a.first, a.first + a.objects)}
     units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
     n_slots = sum(len(u.slots) for u in units)
     runs = [(f"revision {r}", REVISIONS[r]) for r in a.revisions]

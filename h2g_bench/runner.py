@@ -351,10 +351,12 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
 def _add_task_fields(rows: list[dict[str, Any]], ds: Dataset) -> tuple[list[dict[str, Any]], bool]:
     """Rows kept on resume, with the task fields of :func:`episode_task_fields` that rows written before
     they were recorded lack (read from the very episode file the row scored, which resume has checked)."""
-    if all(k in r for r in rows for k in TASK_FIELDS):
+    def lacks(r: dict[str, Any]) -> bool:
+        return any(k not in r for k in TASK_FIELDS)
+
+    if not any(map(lacks, rows)):
         return rows, False
-    return [r if all(k in r for k in TASK_FIELDS) else {**r, **episode_task_fields(ds.load(r["episode_id"]))}
-            for r in rows], True
+    return [{**r, **episode_task_fields(ds.load(r["episode_id"]))} if lacks(r) else r for r in rows], True
 
 
 def _still_valid(rows: list[dict[str, Any]], ds: Dataset,

@@ -138,6 +138,11 @@ class ObjectUnit:
     slots: tuple[EpisodeSlot, ...]
 
 
+def object_id(split: str, index: int) -> str:
+    """The id of a split's ``index``-th object: test-NNN (every suite shares them), train-/val-NNNN."""
+    return f"test-{index:03d}" if split == "test" else f"{split}-{index:04d}"
+
+
 def plan_units(spec: SuiteSpec, seed: int = DEFAULT_SEED) -> list[ObjectUnit]:
     pool, unseen = _demonstrators(seed)
     units: list[ObjectUnit] = []
@@ -162,7 +167,7 @@ def plan_units(spec: SuiteSpec, seed: int = DEFAULT_SEED) -> list[ObjectUnit]:
     for i in range(n_obj):
         slots = [EpisodeSlot("test", pool[int(rng.integers(len(pool)))], DEFAULT_VIEWPOINT, True)
                  for _ in range(per_obj[i])]
-        units.append(ObjectUnit(f"test-{i:03d}", cats[i], derive_seed(seed, "object", "test", i),
+        units.append(ObjectUnit(object_id("test", i), cats[i], derive_seed(seed, "object", "test", i),
                                 tuple(slots + hs_slots[i] + vp_slots[i])))
     # -- training / validation objects: the first n of one long stream, so mini ⊂ full ------
     for split, n in (("val", spec.val_objects), ("train", spec.train_objects)):
@@ -172,7 +177,7 @@ def plan_units(spec: SuiteSpec, seed: int = DEFAULT_SEED) -> list[ObjectUnit]:
         for i in range(n):
             slots = tuple(EpisodeSlot(split, pool[int(rng.integers(len(pool)))], DEFAULT_VIEWPOINT, False)
                           for _ in range(int(counts[i])))
-            units.append(ObjectUnit(f"{split}-{i:04d}", cats[i], derive_seed(seed, "object", split, i), slots))
+            units.append(ObjectUnit(object_id(split, i), cats[i], derive_seed(seed, "object", split, i), slots))
     return units
 
 
