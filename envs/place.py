@@ -61,7 +61,9 @@ class PlaceEnv(gym.Env):
         self._episode_ids = episodes
         self._dataset: Dataset | None = dataset if isinstance(dataset, Dataset) else None
         self.sim: Simulation | None = None
-        self.episode: Episode | None = None
+        # the episode being scored; private because its target and truth are the answer (methods get
+        # info["demo"], a read-only copy without gripper or truth fields)
+        self._episode: Episode | None = None
         self.arm = "left"
 
         if control_mode == "ee_pose":
@@ -118,15 +120,16 @@ class PlaceEnv(gym.Env):
         episode, mesh = self._pick_episode(options)
         if self.sim is not None:
             self.sim.close_renderer()
-        self.episode = episode
-        self.sim = Simulation(mesh, episode.arrays["object_pose_start"], episode.arrays["object_pose_end"])
+        # forget the previous episode first: an interrupted reset must not leave its scene looking current
+        self.sim, self._episode = None, None
+        self._reset_record()
         arm = options.get("arm", self.arm_option)
         if arm == "auto":
             arm = "left" if episode.arrays["object_pose_start"][1, 3] >= 0 else "right"
         if arm not in ARMS:
             raise ValueError(f"options['arm'] must be 'left', 'right' or 'auto', got {arm!r}")
-        self.arm = arm
-        self._reset_record()
+        sim = Simulation(mesh, episode.arrays["object_pose_start"], episode.arrays["object_pose_end"])
+        self.sim, self._episode, self.arm = sim, episode, arm
         self._q_warm = {a: self.sim.arm_qpos(a) for a in ARMS}
         # let the object settle onto the table before the first observation
         self.sim.step(50)
@@ -199,7 +202,7 @@ class PlaceEnv(gym.Env):
             out[f"{a}_tcp_pose"] = pose_to_pos_quat(s.tcp_pose(a))
             out[f"{a}_gripper_width"] = np.array([np.clip(s.gripper_width(a), -0.01, 0.11)])
         out["object_pose"] = pose_to_pos_quat(s.object_pose())
-        out["target_pose"] = pose_to_pos_quat(self.episode.arrays["object_pose_end"])
+        out["target_pose"] = pose_to_pos_quat(self._episode.arrays["object_pose_end"])
         return out
 
     def _reset_record(self) -> None:
@@ -226,7 +229,7 @@ class PlaceEnv(gym.Env):
         return bool(p[2] < TABLE_TOP_Z - 0.05 or off_xy)
 
     def _at_target(self) -> bool:
-        d = np.linalg.norm(self.sim.object_pose()[:3, 3] - self.episode.arrays["object_pose_end"][:3, 3])
+        d = np.linalg.norm(self.sim.object_pose()[:3, 3] - self._episode.arrays["object_pose_end"][:3, 3])
         return bool(d <= SR_FRACTION * TABLE_WIDTH)
 
     def trajectory(self) -> dict[str, np.ndarray]:
@@ -245,10 +248,17 @@ class PlaceEnv(gym.Env):
         idx = np.flatnonzero(closed)
         return np.array(self._tcp)[idx[0] : idx[-1] + 1, :3, 3]
 
-    def episode_metrics(self, planned_grasp_pose: np.ndarray | None = None) -> dict[str, Any]:
+    @property
+    def episode_id(self) -> str | None:
+        """The id of the episode whose scene is loaded (None before the first reset completes)."""
+        return None if self._episode is None else self._episode.id
+
+    def episode_metrics(self, planned_grasp_pose: np.ndarray | None = None,
+                        final_object_pose: np.ndarray | None = None) -> dict[str, Any]:
+        """The paper's metrics of what was executed so far (``final_object_pose``: default the current one)."""
         m = score_episode(
-            self.episode,
-            final_object_pose=self.sim.object_pose(),
+            self._episode,
+            final_object_pose=self.sim.object_pose() if final_object_pose is None else final_object_pose,
             executed_tcp_positions=self.manipulation_tcp_positions(),
             executed_grasp_pose=self._grasp_pose,
             planned_grasp_pose=planned_grasp_pose,

@@ -178,7 +178,10 @@ def cmd_run(a: argparse.Namespace) -> int:
     episodes = ds.episode_ids(a.split, include_flagged=False)
     if a.limit:
         episodes = episodes[: a.limit]
-    spec = RunSpec(method=a.method, suite=a.suite, split=a.split, seed=a.seed, checkpoint=a.checkpoint,
+    # rows carry the name of the data they scored: a --dataset folder's own suite name, never the
+    # default suite's (whose folder under runs/ holds that suite's results)
+    suite = str(ds.meta.get("suite") or ds.name) if a.dataset else a.suite
+    spec = RunSpec(method=a.method, suite=suite, split=a.split, seed=a.seed, checkpoint=a.checkpoint,
                    dataset_root=str(root), timeout_s=a.timeout, method_kwargs=kwargs, label=a.label or "")
     try:
         path, rows = run(spec, episodes=episodes, out=Path(a.out), workers=a.workers, executor=a.executor,
@@ -186,7 +189,7 @@ def cmd_run(a: argparse.Namespace) -> int:
                          checkpoint_hash=checkpoint_hash_of(method))
     except RunExistsError as e:
         raise CLIError(str(e)) from e
-    print(f"\n{spec.name} on {a.suite}/{a.split} (seed {a.seed}) → {path}")
+    print(f"\n{spec.name} on {suite}/{a.split} (seed {a.seed}) → {path}")
     print(summary_table(rows))
     return 0
 
@@ -200,6 +203,12 @@ def cmd_leaderboard(a: argparse.Namespace) -> int:
         raise CLIError(str(e)) from e
     for p in written.values():
         print(f"wrote {p}")
+    from h2g_bench.leaderboard import stale_counts
+
+    n_stale, n_files = stale_counts(a.runs)
+    if n_stale:
+        print(f"not counted: {n_stale} rows that --resume set aside (other episode contents, weights or settings) "
+              f"in {n_files} stale file(s) under {a.runs}")
     return 0
 
 
@@ -289,7 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a method config field at inference, e.g. sampler=ddim (needs --label)")
     r.add_argument("--label", help="name of this run's rows and file (default: the method name)")
     r.add_argument("--workers", type=int, default=_default_workers())
-    r.add_argument("--executor", choices=("local", "ray"), default="local")
+    r.add_argument("--executor", choices=("local", "inline", "ray"), default="local",
+                   help="local: isolated worker processes (default; a crash or hang costs one row); inline: in this "
+                        "process, for debugging (no isolation); ray: a Ray cluster")
     r.add_argument("--seed", type=int, default=0, help="evaluation seed (recorded in every row)")
     r.add_argument("--out", default="runs", help="folder for result rows (default: runs/)")
     r.add_argument("--resume", action="store_true", help="finish an interrupted run")
@@ -320,16 +331,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from h2g_bench.data.schema import DatasetError
+    from h2g_bench.process_pool import WorkerStartupError
     from h2g_bench.registry import UnknownMethodError
+    from h2g_bench.run_files import RunLockedError
     from h2g_bench.sim.assets import MeshError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (CLIError, DatasetError, MeshError, UnknownMethodError, ValueError) as e:
+    except (CLIError, DatasetError, MeshError, UnknownMethodError, ValueError, RunLockedError,
+            WorkerStartupError) as e:  # RunFileError and SettingsError are ValueErrors
         print(f"h2g-bench: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # an unwritable --out, a full disk: say which file, keep what was written
+        print(f"h2g-bench: error: {e.strerror or e} ({e.filename or 'no file named'}); rows already written "
+              "are kept (rerun with --resume)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("h2g-bench: interrupted; finished rows are kept (rerun with --resume)", file=sys.stderr)
         return 130

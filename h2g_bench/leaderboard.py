@@ -7,9 +7,17 @@ that value agrees. Our measured numbers
 stand beside the paper's (``resources/paper_tables.csv``, transcribed from the paper); the
 real-robot columns of Table 2 are the paper's only and are marked as not measured.
 
-Aggregation rules (DESIGN §7): SR and TOPA average over all trials, failures included (a failed row
-is scored as if the object had not moved); TS is 0 for a failed row; GOA averages over the rows
-that produced a plan (its n is reported).
+Aggregation rules (DESIGN §7): SR and TOPA average over all trials, failures included (a row whose
+plan did not run to its end is never a success; its TOPA is where the object was left); TS is 0 for
+a row that executed nothing; GOA averages over the rows that produced a plan (its n is reported).
+
+What is pooled: one CSV row per method, checkpoint hash, evaluation seed, suite and split (and group);
+``variants`` says how many (checkpoint, seed) sets a method has on that suite and split, so rows of
+retrained weights or other seeds are never averaged together. The paper tables show seed
+``TABLE_SEED`` and, where several checkpoints have rows, the one with most rows, marked ‡.
+Rows of methods that read the full episode (``privileged``) are marked † everywhere. Rows that
+``--resume`` set aside (``*.jsonl.stale``, legacy ``*.stale.jsonl``) are never read; their count
+is reported.
 """
 
 from __future__ import annotations
@@ -25,10 +33,16 @@ import pandas as pd
 
 from h2g_bench.data.io import atomic_write_bytes, atomic_write_text, split_hash
 from h2g_bench.metrics import bootstrap_mean, wilson_interval
+from h2g_bench.scoring import EXECUTED_STATUSES
 
-CSV_COLUMNS = ["method", "suite", "split", "group", "n", "n_ok", "n_failed", "SR_pct", "SR_low", "SR_high",
-               "GOA_deg", "GOA_low", "GOA_high", "GOA_n", "TS", "TS_low", "TS_high", "TOPA_deg", "TOPA_low",
-               "TOPA_high", "plan_s_mean", "total_s_mean", "statuses", "episodes_hash"]
+CSV_COLUMNS = ["method", "suite", "split", "checkpoint_hash", "seed", "variants", "privileged", "group", "n", "n_ok",
+               "n_error", "SR_pct", "SR_low", "SR_high", "GOA_deg", "GOA_low", "GOA_high", "GOA_n", "TS", "TS_low",
+               "TS_high", "TOPA_deg", "TOPA_low", "TOPA_high", "plan_s_mean", "total_s_mean", "statuses",
+               "episodes_hash"]
+VARIANT_FIELDS = ("checkpoint_hash", "seed")  # what must agree for rows to be pooled (with method, suite, split)
+TABLE_SEED = 0  # the evaluation seed the paper tables show (the CSV has every seed)
+PRIVILEGED_MARK = "†"
+VARIANT_MARK = "‡"
 
 
 @dataclass(frozen=True)
@@ -97,16 +111,35 @@ def paper_tables() -> pd.DataFrame:
 
 
 # ----------------------------------------------------------------------------- loading
-def load_rows(runs: str | Path) -> pd.DataFrame:
-    from h2g_bench.runner import read_rows
+def run_files(runs: str | Path) -> list[Path]:
+    """The run files under ``runs`` (every ``*.jsonl`` except the rows --resume set aside)."""
+    from h2g_bench.run_files import is_stale_file
 
-    runs = Path(runs)
+    return [p for p in sorted(Path(runs).rglob("*.jsonl")) if not is_stale_file(p)]
+
+
+def stale_counts(runs: str | Path) -> tuple[int, int]:
+    """(rows, files) set aside by --resume under ``runs``: reported, never aggregated."""
+    from h2g_bench.run_files import STALE_SUFFIXES, read_rows
+
+    files = [p for p in sorted(Path(runs).rglob("*")) if p.is_file() and p.name.endswith(STALE_SUFFIXES)]
+    return sum(len(read_rows(p)) for p in files), len(files)
+
+
+def load_rows(runs: str | Path) -> pd.DataFrame:
+    """Every result row under ``runs``; a malformed line stops with its file and line (RunFileError)."""
+    from h2g_bench.run_files import read_rows
+
     rows: list[dict[str, Any]] = []
-    for path in sorted(runs.rglob("*.jsonl")):
+    for path in run_files(runs):
         rows.extend(read_rows(path))
     if not rows:
         return pd.DataFrame()
     df = pd.DataFrame(rows)
+    for col, default in (("checkpoint_hash", ""), ("seed", 0)):
+        df[col] = df[col].fillna(default) if col in df else default
+    if "privileged" not in df:
+        df["privileged"] = None  # rows from before it was recorded: unknown (a --resume fills it in)
     # one row per key (a resumed or repeated run keeps its first complete row)
     df = df.drop_duplicates(subset="key", keep="first")
     return df.sort_values(["method", "suite", "split", "episode_id", "seed"]).reset_index(drop=True)
@@ -126,7 +159,8 @@ def summarize(g: pd.DataFrame) -> dict[str, Any]:
         return float(round(x, d)) if np.isfinite(x) else float("nan")
 
     return {
-        "n": n, "n_ok": int((g["status"] == "ok").sum()), "n_failed": int((g["status"] != "ok").sum()),
+        "n": n, "n_ok": int((g["status"] == "ok").sum()),
+        "n_error": int((~g["status"].isin(EXECUTED_STATUSES)).sum()),  # not executed to the end
         "SR_pct": r(100 * sr.value, 2), "SR_low": r(100 * sr.low, 2), "SR_high": r(100 * sr.high, 2),
         "GOA_deg": r(goa.value, 2), "GOA_low": r(goa.low, 2), "GOA_high": r(goa.high, 2), "GOA_n": goa.n,
         "TS": r(ts.value, 4), "TS_low": r(ts.low, 4), "TS_high": r(ts.high, 4),
@@ -146,26 +180,72 @@ def _episodes_hash(g: pd.DataFrame) -> str:
     return split_hash(zip(g["episode_id"], g["episode_sha256"], strict=True))[:16]
 
 
+def _privileged(g: pd.DataFrame) -> Any:
+    vals = g["privileged"] if "privileged" in g else pd.Series([None] * len(g))
+    if vals.isna().any():
+        return "unknown"
+    return bool(vals.astype(bool).any())
+
+
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
     out = []
     if df.empty:
         return pd.DataFrame(columns=CSV_COLUMNS)
-    for (method, suite, split), g in df.groupby(["method", "suite", "split"], sort=True):
-        out.append({"method": method, "suite": suite, "split": split, "group": "all", **summarize(g)})
-        for field in GROUP_FIELDS.get(split, ()):
-            if field not in g:  # rows from before the field was recorded (a resumed run adds it)
-                continue
-            for val, gg in g.groupby(field, sort=True):  # rows without a value are in "all" only
-                out.append({"method": method, "suite": suite, "split": split, "group": f"{field}={val}",
-                            **summarize(gg)})
+    df = df.copy()
+    for col, default in (("checkpoint_hash", ""), ("seed", 0)):
+        df[col] = df[col].fillna(default) if col in df else default
+    for (method, suite, split), gm in df.groupby(["method", "suite", "split"], sort=True):
+        variants = gm.groupby(list(VARIANT_FIELDS)).ngroups
+        for (ck, seed), g in gm.groupby(list(VARIANT_FIELDS), sort=True):
+            head = {"method": method, "suite": suite, "split": split, "checkpoint_hash": ck, "seed": int(seed),
+                    "variants": variants, "privileged": _privileged(g)}
+            out.append({**head, "group": "all", **summarize(g)})
+            for field in GROUP_FIELDS.get(split, ()):
+                if field not in g:  # rows from before the field was recorded (a resumed run adds it)
+                    continue
+                for val, gg in g.groupby(field, sort=True):  # rows without a value are in "all" only
+                    out.append({**head, "group": f"{field}={val}", **summarize(gg)})
     return pd.DataFrame(out, columns=CSV_COLUMNS)
 
 
 def _lookup(agg: pd.DataFrame, cell: Cell, suite: str) -> pd.Series | None:
+    """The CSV row a table cell shows: seed TABLE_SEED; among several checkpoints, the one with most rows."""
     group = "all" if cell.group_field is None else f"{cell.group_field}={cell.group}"
     m = agg[(agg["method"] == cell.method) & (agg["suite"] == suite) & (agg["split"] == cell.split)
-            & (agg["group"] == group)]
+            & (agg["seed"] == TABLE_SEED)]
+    if m.empty:
+        return None
+    totals = m[m["group"] == "all"].sort_values(["n", "checkpoint_hash"], ascending=[False, True])
+    ck = totals["checkpoint_hash"].iloc[0] if len(totals) else m["checkpoint_hash"].iloc[0]
+    m = m[(m["checkpoint_hash"] == ck) & (m["group"] == group)]
     return None if m.empty else m.iloc[0]
+
+
+def _display_name(name: str, row: pd.Series | None) -> str:
+    """A table's method name with its marks: † privileged, ‡ other checkpoints or seeds also have rows."""
+    if row is None:
+        return name
+    marks = PRIVILEGED_MARK if _marked(row) else ""
+    marks += VARIANT_MARK if int(row["variants"]) > 1 else ""
+    return f"{name} {marks}" if marks else name
+
+
+def _marked(row: pd.Series) -> bool:
+    """Privileged, or not known not to be (rows from before the field existed)."""
+    return isinstance(row["privileged"], str) or bool(row["privileged"])
+
+
+def _footnotes(rows: list[pd.Series | None]) -> list[str]:
+    notes = []
+    if any(r is not None and _marked(r) and not isinstance(r["privileged"], str) for r in rows):
+        notes.append(f"{PRIVILEGED_MARK} privileged: the method reads the full episode (the paired gripper "
+                     "trajectory or noise-free truth), not only the demonstration; an upper bound, not a transfer method.")
+    if any(r is not None and r["privileged"] == "unknown" for r in rows):
+        notes.append(f"{PRIVILEGED_MARK} (unknown) rows from before privileged access was recorded; rerun with --resume.")
+    if any(r is not None and int(r["variants"]) > 1 for r in rows):
+        notes.append(f"{VARIANT_MARK} rows of other checkpoints or seeds exist for this method; the cell shows seed "
+                     f"{TABLE_SEED} and the checkpoint with most rows (see leaderboard.csv for every one).")
+    return notes
 
 
 def _base(key: str) -> str:
@@ -212,20 +292,21 @@ def render_tables(agg: pd.DataFrame, suite: str) -> tuple[str, str]:
         tex.write("\\begin{tabular}{l r " + "c" * (2 * len(METRICS)) + "}\n\\toprule\n")
         tex.write("Method & $n$ & " + " & ".join(f"{_tex(lbl)} ours" for _, lbl, _ in METRICS) + " & "
                   + " & ".join(f"{_tex(lbl)} paper" for _, lbl, _ in METRICS) + " \\\\\n\\midrule\n")
+        shown = []
         for name, cell in rows:
             ours = _lookup(agg, cell, suite)
+            shown.append(ours)
             n = "0" if ours is None else str(int(ours["n"]))
             cells = [_fmt(ours, k, d) for k, _, d in METRICS]
             pap = [_paper_value(paper, table, name, k) for k, _, _ in METRICS]
             pap = [p if p else "—" for p in pap]
-            line = [name, n] + cells + pap
+            line = [_display_name(name, ours), n] + cells + pap
             if table == 2:
                 real = [_paper_value(paper, table, name, k, "real") for k, _, _ in METRICS]
                 line.append(" / ".join(real) if any(real) else "—")
             md.write("| " + " | ".join(line) + " |\n")
-            tex.write(" & ".join(_tex(x) for x in [name, n] + cells + pap) + " \\\\\n")
-        md.write("\n")
-        tex.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
+            tex.write(" & ".join(_tex(x) for x in line[: 2 + 2 * len(METRICS)]) + " \\\\\n")
+        _write_footnotes(_footnotes(shown), md, tex)
     _render_motion_table(agg, suite, md, tex)
     return md.getvalue(), tex.getvalue()
 
@@ -257,23 +338,34 @@ def _render_motion_table(agg: pd.DataFrame, suite: str, md: io.StringIO, tex: io
     tex.write(f"\n\\begin{{table}}[t]\\centering\\small\n\\caption{{{_tex(title)}}}\n")
     tex.write("\\begin{tabular}{l " + "rcc" * len(found) + "}\n\\toprule\n")
     tex.write(" & ".join(_tex(h) for h in head) + " \\\\\n\\midrule\n")
+    shown = []
     for name, method in _motion_methods():
-        line = [name]
+        total = _lookup(agg, Cell(method, "test"), suite)
+        line = [_display_name(name, total)]
         for m in found:
             row = _lookup(agg, Cell(method, "test", "motion", m), suite)
             line += ["0" if row is None else str(int(row["n"])), _fmt(row, "SR_pct", 2), _fmt(row, "GOA_deg", 2)]
         if all(x == "not run" for x in line[2::3]):
             continue
+        shown.append(total)
         md.write("| " + " | ".join(line) + " |\n")
         tex.write(" & ".join(_tex(x) for x in line) + " \\\\\n")
-    md.write("\n")
-    tex.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
+    _write_footnotes(_footnotes(shown), md, tex)
+
+
+def _write_footnotes(notes: list[str], md: io.StringIO, tex: io.StringIO) -> None:
+    """Close a table: its marks explained under it (Markdown) and in its LaTeX footer."""
+    md.write("\n" + "".join(f"{n}\n\n" for n in notes) if notes else "\n")
+    tex.write("\\bottomrule\n\\end{tabular}\n")
+    for n in notes:
+        tex.write(f"\\par\\footnotesize {_tex(n)}\n")
+    tex.write("\\end{table}\n")
 
 
 def _tex(s: str) -> str:
     return (str(s).replace("\\", "\\textbackslash{}").replace("&", "\\&").replace("%", "\\%").replace("_", "\\_")
             .replace("#", "\\#").replace("↓", "$\\downarrow$").replace("↑", "$\\uparrow$").replace("°", "$^\\circ$")
-            .replace("–", "--").replace("—", "---"))
+            .replace("–", "--").replace("—", "---").replace("†", "$\\dagger$").replace("‡", "$\\ddagger$"))
 
 
 def _csv_text(agg: pd.DataFrame) -> str:
@@ -285,13 +377,20 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
     df = load_rows(runs)
     if df.empty:
         raise FileNotFoundError(f"no result rows (*.jsonl) under {runs}; run `h2g-bench run --method NAME` first")
+    from h2g_bench.comparisons import compare, comparisons_csv_text, render_claims
+
     agg = aggregate(df)
     suites = sorted(agg["suite"].unique()) if suite is None else [suite]
     written: dict[str, Path] = {}
     atomic_write_text(out / "leaderboard.csv", _csv_text(agg))
     written["csv"] = out / "leaderboard.csv"
+    comps = {s: compare(df, s, seed=TABLE_SEED) for s in suites}
+    atomic_write_text(out / "comparisons.csv", comparisons_csv_text(pd.concat(comps.values(), ignore_index=True)))
+    written["comparisons"] = out / "comparisons.csv"
     for s in suites:
         md, tex = render_tables(agg, s)
+        claims_md, claims_tex = render_claims(comps[s], s, escape=_tex)
+        md, tex = md + "\n" + claims_md, tex + "\n" + claims_tex
         suffix = "" if len(suites) == 1 else f"_{s}"
         atomic_write_text(out / f"tables{suffix}.md", md)
         atomic_write_text(out / f"tables{suffix}.tex", tex)
@@ -335,7 +434,7 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     # the same order as the leaderboard, so the bootstrap intervals do not depend on worker timing
     df = pd.DataFrame(rows).sort_values("episode_id").reset_index(drop=True)
     s = summarize(df)
-    return (f"n={s['n']} (ok {s['n_ok']}, failed {s['n_failed']}: {s['statuses']})\n"
+    return (f"n={s['n']} (ok {s['n_ok']}, not executed to the end {s['n_error']}: {s['statuses']})\n"
             f"  SR   {s['SR_pct']:.2f}%  [{s['SR_low']:.2f}, {s['SR_high']:.2f}]\n"
             f"  GOA  {s['GOA_deg']:.2f}°  [{s['GOA_low']:.2f}, {s['GOA_high']:.2f}]  (n={s['GOA_n']})\n"
             f"  TS   {s['TS']:.4f}  [{s['TS_low']:.4f}, {s['TS_high']:.4f}]\n"

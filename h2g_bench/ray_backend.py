@@ -1,29 +1,39 @@
 """Optional Ray backend: the same per-episode work units as the local pool, on a Ray cluster.
 
 ``pip install h2g-bench[ray]``; ``h2g-bench run --executor ray`` connects to the cluster named by
-``RAY_ADDRESS`` or starts a local instance. Each task runs :func:`h2g_bench.runner.run_episode`,
-so rows are identical to a local run with the same seed.
+``RAY_ADDRESS`` or starts a local instance. Each task runs the runner's episode function, so rows are
+identical to a local run with the same seed. A task whose worker dies (Ray's ``WorkerCrashedError``
+and kin) becomes ``on_failure(task, "crashed", message)``, as in the local pool. It takes the task
+function as an argument so that it needs nothing from the runner (no import cycle).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 
-def run_on_ray(args: list[tuple[Any, str]], workers: int) -> Iterator[dict[str, Any]]:
+def run_on_ray(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: list[Any], workers: int, *,
+               on_failure: Callable[[Any, str, str], Any]) -> Iterator[Any]:
     try:
         import ray
     except ImportError as e:
         raise RuntimeError("the Ray executor needs Ray: pip install 'h2g-bench[ray]'") from e
-    from h2g_bench.runner import _run_episode_star
 
     if not ray.is_initialized():
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False,
                  runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
-    task = ray.remote(num_cpus=1)(_run_episode_star)
-    pending = [task.remote(a) for a in args]
+    remote = ray.remote(num_cpus=1, max_retries=0)(_call)
+    pending = {remote.remote(fn, t): t for t in tasks}
     while pending:
-        done, pending = ray.wait(pending, num_returns=1)
+        done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
-            yield ray.get(ref)
+            task = pending.pop(ref)
+            try:
+                yield ray.get(ref)
+            except ray.exceptions.RayError as e:  # the worker died or the task could not be run
+                yield on_failure(task, "crashed", f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+
+
+def _call(fn: Callable[[Any, Callable[[Any], None]], Any], task: Any) -> Any:
+    return fn(task, lambda _info: None)

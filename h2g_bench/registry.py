@@ -62,6 +62,13 @@ class BaseMethod:
     name: ClassVar[str] = ""
     config_class: ClassVar[type[MethodConfig]] = MethodConfig
     learned: ClassVar[bool] = False
+    # True: the method is handed a private copy of the full Episode (paired gripper trajectory and
+    # truth) instead of the Demo. Recorded in every row and marked in every table; only `oracle` ships so.
+    privileged: ClassVar[bool] = False
+    # The config fields `run --set` may change. None: every field (a non-learned method has no weights
+    # the setting could contradict); a learned method lists the inference-time ones (sampler, steps):
+    # changing `n_frames` or `representation` on trained weights measures a model that was never trained.
+    inference_settings: ClassVar[tuple[str, ...] | None] = None
 
     def __init__(self, config: MethodConfig | None = None):
         self.config = config if config is not None else self.config_class()
@@ -178,8 +185,32 @@ def get_method_class(name: str) -> type:
     return methods[name]
 
 
+def is_privileged(method: Any) -> bool:
+    """Whether a method (class or instance) reads the full Episode. ``needs_episode`` is the older
+    spelling of the same declaration and counts too: a plug-in cannot opt out of being marked."""
+    return bool(getattr(method, "privileged", False) or getattr(method, "needs_episode", False))
+
+
+class SettingsError(ValueError):
+    """``--set`` names a field the method does not declare as an inference-time setting."""
+
+
+def check_settings(cls: type, overrides: dict[str, Any]) -> None:
+    allowed = getattr(cls, "inference_settings", None)
+    if allowed is None or not overrides:
+        return
+    bad = sorted(set(overrides) - set(allowed))
+    if bad:
+        name = getattr(cls, "name", "") or cls.__name__
+        raise SettingsError(
+            f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'} not an inference-time setting of '{name}' "
+            f"(changing it on trained weights measures a model that was never trained; retrain with "
+            f"`h2g-bench train --set ...`); settings: {', '.join(allowed) or 'none'}")
+
+
 def make_method(name: str, checkpoint: str | Path | None = None, **overrides: Any):
     cls = get_method_class(name)
+    check_settings(cls, overrides)
     if checkpoint is not None:
         m = cls.load(checkpoint)
         if overrides:  # inference-time settings (sampler, steps) on top of the stored config

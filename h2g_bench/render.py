@@ -23,8 +23,10 @@ def render_episode(ds: Dataset, episode_id: str, method: str, out: Path, *, came
         with np.load(plan_file) as z:
             plan = GripperPlan.from_arrays(z)
     else:
+        from h2g_bench.registry import is_privileged
+
         m = make_method(method, checkpoint)
-        demo = ep if getattr(m, "needs_episode", False) else ds.demo(episode_id)
+        demo = ep if is_privileged(m) else ds.demo(episode_id)
         plan = m.plan(demo, rng=np.random.default_rng(0))
     env = PlaceEnv(dataset=ds, render_mode="rgb_array", camera=camera)
     frames: list[np.ndarray] = []

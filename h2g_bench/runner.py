@@ -1,20 +1,38 @@
 """``h2g-bench run``: plan, execute and score every episode of a split, resumably and in parallel.
 
-The unit of work is one episode, keyed by (method, checkpoint hash, suite, split, episode, seed);
-its seed is derived from the run seed and the episode id, so results do not depend on the worker
-count or the order in which workers finish. Each finished unit appends one JSON line to the run
-file (a single ``write`` of a complete line, flushed and fsynced); ``--resume`` skips keys already
-present and discards a torn last line, so a killed run never loses or duplicates work.
+The unit of work is one episode, keyed by (method, checkpoint hash, suite, split, episode, seed[,
+settings]); its seed is derived from the run seed and the episode id, so results do not depend on the
+worker count or the order in which workers finish. Each finished unit appends one JSON line to the
+run file (:mod:`h2g_bench.run_files`); ``--resume`` keeps rows that are still valid, so a killed run
+never loses or duplicates work.
 
-Failures are rows too: ``method_error`` (the method raised, returned NaN or an empty plan),
-``timeout`` (planning + execution over the per-episode limit), ``ik_failure`` (the arm could not
-follow the plan), ``sim_error`` (the simulator failed). A failed row is scored as if the object
-had not moved: SR from its start position, TOPA from its start orientation, TS = 0.
+**Statuses.** ``ok`` and ``ik_failure`` (the arm could not follow more than a quarter of the plan
+steps) are *executed* rows: the plan ran to its end and SR/TOPA/TS score the real final state.
+Every other status is a failure whatever the object's position (``success`` is always False):
+``method_error`` (the method raised, called ``sys.exit``, returned None, NaN or an empty plan),
+``timeout`` (planning + execution over ``--timeout``), ``sim_error`` (the simulator failed),
+``crashed`` (the worker process died: a segfault, ``os._exit``, an OOM kill), ``data_error`` (the
+episode's file or mesh is unreadable or differs from its manifest hash). Their TOPA / position error
+/ TS describe what actually happened: the state where execution stopped, or the start pose where the
+plan never ran (TS 0); a ``data_error`` row has no metrics. A no-op whose object starts near its
+target therefore cannot score a success by failing.
+
+**Isolation.** Episodes run in worker processes (:mod:`h2g_bench.process_pool`, also for
+``--workers 1``): a worker that dies becomes a ``crashed`` row and is replaced; the time limit is a
+``BaseException`` re-raised every second (a method's ``except Exception`` cannot swallow it), backed
+by a SIGKILL from the parent :data:`KILL_GRACE_S` later. ``executor="inline"`` runs in the caller's
+process for debugging (no isolation).
+
+**Privileged access.** A method that declares ``privileged = True`` (only ``oracle`` ships so) gets a
+private copy of the full Episode (paired gripper trajectory, ``truth/*``); every row records
+``privileged``, and the leaderboard marks such rows. Everyone else gets a read-only Demo that shares
+no memory with the episode the env scores.
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import json
 import math
@@ -33,17 +51,31 @@ import numpy as np
 from h2g_bench import __version__
 from h2g_bench.data.generator import derive_seed
 from h2g_bench.plan import PlanError
+from h2g_bench.run_files import (
+    RunFileError,  # noqa: F401  (re-exported: callers catch it from here)
+    RunLockedError,  # noqa: F401
+    append_row,
+    read_rows,  # noqa: F401  (re-exported)
+    read_rows_and_tail,
+    rewrite_rows,
+    run_lock,
+    set_aside,
+    stale_path,
+)
+from h2g_bench.scoring import EXECUTED_STATUSES, STATUSES  # noqa: F401  (STATUSES re-exported)
 from h2g_bench.vcs import code_commit
 
 if TYPE_CHECKING:
     from h2g_bench.data.io import Dataset
 
-STATUSES = ("ok", "method_error", "timeout", "ik_failure", "sim_error")
 TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
 # Where and when a row was computed, not what it says: a rerun on a later commit that leaves the
 # numbers unchanged is the same result (``code_commit`` flags edited code for a reader, not for equality).
 CIRCUMSTANCE_FIELDS = TIMING_FIELDS + ("git_commit",)
-
+METRIC_FIELDS = ("goa_deg", "goa_executed_deg", "success", "ts", "topa_deg", "position_error_m", "dtw_m",
+                 "table_width", "ik_failures_plan", "object_dropped")
+KILL_GRACE_S = 20.0  # the parent kills a worker this long after an episode's --timeout
+EXECUTORS = ("local", "inline", "ray")
 
 DEFAULT_RUN_SEED = 0  # the seed of `h2g-bench run` without --seed, and of RunSpec
 
@@ -62,8 +94,8 @@ def executor_seed(run_seed: int, episode_id: str) -> int:
     return episode_seed(run_seed, episode_id) % (2**31)
 
 
-class EpisodeTimeout(Exception):
-    pass
+class EpisodeTimeout(BaseException):
+    """The episode's time is up. A BaseException, so a method's ``except Exception`` cannot swallow it."""
 
 
 @dataclass(frozen=True)
@@ -75,15 +107,22 @@ class RunSpec:
     checkpoint: str | None = None
     dataset_root: str = ""
     timeout_s: float = 300.0
-    method_kwargs: dict[str, Any] = field(default_factory=dict)  # config overrides, e.g. {"sampler": "ddim"}
+    method_kwargs: dict[str, Any] = field(default_factory=dict)  # inference settings, e.g. {"sampler": "ddim"}
     label: str = ""  # the name rows and files carry (default: the method); needed when method_kwargs are set
 
     @property
     def name(self) -> str:
         return self.label or self.method
 
+    @property
+    def settings(self) -> dict[str, Any]:
+        return dict(sorted(self.method_kwargs.items()))
+
     def key(self, episode_id: str, checkpoint_hash: str) -> str:
-        return "|".join([self.name, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)])
+        parts = [self.name, checkpoint_hash, self.suite, self.split, episode_id, str(self.seed)]
+        if self.method_kwargs:  # settings are part of what was measured (absent: the method's defaults)
+            parts.append(json.dumps(self.settings, sort_keys=True, separators=(",", ":")))
+        return "|".join(parts)
 
 
 @functools.lru_cache(maxsize=1)
@@ -95,7 +134,11 @@ def versions() -> dict[str, str]:
 
 @contextlib.contextmanager
 def _time_limit(seconds: float) -> Iterator[None]:
-    """SIGALRM-based limit (main thread of a process, Unix); a no-op where unavailable."""
+    """SIGALRM limit, re-raised every second until the block exits (main thread of a process, Unix).
+
+    Where SIGALRM is unavailable (another thread) the block runs unlimited; the worker pool's kill
+    still bounds it.
+    """
     if seconds <= 0 or not hasattr(signal, "setitimer"):
         yield
         return
@@ -104,7 +147,7 @@ def _time_limit(seconds: float) -> Iterator[None]:
     except ValueError:  # not the main thread
         yield
         return
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    signal.setitimer(signal.ITIMER_REAL, seconds, 1.0)
     try:
         yield
     finally:
@@ -152,65 +195,124 @@ def episode_task_fields(ep: Any) -> dict[str, Any]:
     return {"motion": ep.extra.get("motion"), "rotation_deg": None if rot is None else float(rot)}
 
 
-def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
-    """Plan, execute and score one episode; always returns a row (never raises for a method's fault)."""
+EPISODE_FIELDS = ("object_id", "category", "demonstrator", "demonstrator_id", "viewpoint", "grasp_type")
+
+
+def _base_row(spec: RunSpec, ds: Dataset, episode_id: str, ck: str, privileged: bool, ep: Any) -> dict[str, Any]:
+    """Everything a row says about what was run, before anything was run.
+
+    From the episode when it loaded, else from its manifest row (a ``data_error``: the file is bad).
+    """
+    man = ds.rows[episode_id]
+    about = ({k: ep.attrs[k] for k in EPISODE_FIELDS} | episode_task_fields(ep) if ep is not None else
+             {k: man.get(k) for k in EPISODE_FIELDS} | {"motion": None, "rotation_deg": None})
+    return {
+        "key": spec.key(episode_id, ck), "method": spec.name, "checkpoint_hash": ck, "suite": spec.suite,
+        "split": spec.split, "episode_id": episode_id, "seed": spec.seed,
+        "episode_seed": episode_seed(spec.seed, episode_id), "privileged": bool(privileged),
+        "settings": spec.settings, **about, "dataset_hash": ds.hash, "episode_sha256": man["sha256"],
+        "git_commit": code_commit(), **{f"version_{k}": v for k, v in versions().items()},
+    }
+
+
+def _unexecuted_metrics(ep: Any, plan: Any) -> dict[str, Any]:
+    """Metrics of an episode whose plan never ran: the object rests at its start (TS 0), not a success."""
     from h2g_bench.scoring import score_episode
+
+    m = score_episode(ep, final_object_pose=ep.arrays["object_pose_start"], executed_tcp_positions=np.zeros((0, 3)),
+                      executed_grasp_pose=None, planned_grasp_pose=None if plan is None else plan.grasp_pose)
+    return m | {"success": False}
+
+
+def _stopped_metrics(env: Any, ep: Any, plan: Any) -> dict[str, Any]:
+    """Metrics of an execution cut short (timeout, simulator error): the state where it stopped.
+
+    The env's scene may still hold the previous episode if the cut came before ``reset``; then the plan
+    never ran. A non-finite final pose (a simulator blow-up) is replaced by the last finite one.
+    """
+    base = env.unwrapped
+    if base.episode_id != ep.id or not base.trajectory()["object_poses"].shape[0]:
+        return _unexecuted_metrics(ep, plan)
+    poses = base.trajectory()["object_poses"]
+    finite = np.flatnonzero(np.isfinite(poses).all(axis=(1, 2)))
+    if not len(finite):
+        return _unexecuted_metrics(ep, plan)
+    m = base.episode_metrics(planned_grasp_pose=None if plan is None else plan.grasp_pose,
+                             final_object_pose=poses[finite[-1]])
+    return m | {"success": False}
+
+
+def _method_input(method: Any, ds: Dataset, ep: Any):
+    """What the method may see: a private copy of the Episode if privileged, else a read-only Demo."""
+    from h2g_bench.registry import is_privileged
+
+    if is_privileged(method):
+        return copy.deepcopy(ep)
+    return ep.to_demo(ds.mesh(ep.object_id))
+
+
+def run_episode(spec: RunSpec, episode_id: str, begin: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """Plan, execute and score one episode; always returns a row (never raises for a method's or a file's fault).
+
+    ``begin`` (from the worker pool) is told when the time-limited part starts, with what the parent
+    needs to write this episode's row itself should the worker die.
+    """
+    from h2g_bench.data.schema import DatasetError
+    from h2g_bench.registry import is_privileged
+    from h2g_bench.sim.assets import MeshError
     from h2g_bench.sim.executor import execute
 
     ds, method, env = _worker_state(spec)
-    ep = ds.load(episode_id)
-    ep_seed = episode_seed(spec.seed, episode_id)
-    ck = checkpoint_hash_of(method)
-    row: dict[str, Any] = {
-        "key": spec.key(episode_id, ck), "method": spec.name, "checkpoint_hash": ck, "suite": spec.suite,
-        "split": spec.split, "episode_id": episode_id, "seed": spec.seed, "episode_seed": ep_seed,
-        "object_id": ep.object_id, "category": ep.category, "demonstrator": ep.demonstrator,
-        "demonstrator_id": ep.demonstrator_id, "viewpoint": ep.viewpoint, "grasp_type": ep.grasp_type,
-        **episode_task_fields(ep), "dataset_hash": ds.hash, "episode_sha256": ds.rows[episode_id]["sha256"],
-        "git_commit": code_commit(),
-        **{f"version_{k}": v for k, v in versions().items()},
-    }
+    ck, privileged = checkpoint_hash_of(method), is_privileged(method)
+    if begin is not None:
+        begin({"checkpoint_hash": ck, "privileged": privileged})
     t0 = time.perf_counter()
     status, error, metrics, arm = "ok", "", None, ""
     timings: dict[str, float] = {}
-    plan = None
+    ep = plan = None
     try:
         with _time_limit(spec.timeout_s):
-            rng = np.random.default_rng(ep_seed)
             try:
-                demo = ep if getattr(method, "needs_episode", False) else ds.demo(episode_id)
-                plan = method.plan(demo, rng=rng)
-                if plan is None:
-                    raise PlanError("plan() returned None")
-                plan = plan.validate()
-            except EpisodeTimeout:
-                raise
-            except Exception as e:
-                status, error = "method_error", f"{type(e).__name__}: {e}"
-            timings["plan_s"] = time.perf_counter() - t0
+                ep = ds.load(episode_id, verify=True)
+                demo = _method_input(method, ds, ep)
+            except (DatasetError, MeshError) as e:
+                status, error = "data_error", f"{type(e).__name__}: {e}"
+            if status == "ok":
+                try:
+                    plan = method.plan(demo, rng=np.random.default_rng(episode_seed(spec.seed, episode_id)))
+                    if plan is None:
+                        raise PlanError("plan() returned None")
+                    plan = plan.validate()
+                except (Exception, SystemExit) as e:
+                    status, error, plan = "method_error", f"{type(e).__name__}: {e}", None
+                timings["plan_s"] = time.perf_counter() - t0
             if status == "ok":
                 try:
                     res = execute(env, plan, ep, seed=executor_seed(spec.seed, episode_id))
                     status, error, metrics, arm = res.status, res.error, res.metrics, res.arm
                     timings.update(res.timings)
                     if not np.all(np.isfinite(res.trajectory["object_poses"][-1])):
-                        status, error = "sim_error", "object pose became non-finite"
-                except EpisodeTimeout:
-                    raise
+                        status, error, metrics = "sim_error", "object pose became non-finite", None
                 except Exception as e:
                     status, error = "sim_error", f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"
     except EpisodeTimeout:
         status, error = "timeout", f"episode exceeded {spec.timeout_s:g} s"
-    if metrics is None or status == "sim_error":
-        start = ep.arrays["object_pose_start"]
-        metrics = score_episode(ep, final_object_pose=start, executed_tcp_positions=np.zeros((0, 3)),
-                                executed_grasp_pose=None,
-                                planned_grasp_pose=plan.grasp_pose if plan is not None and status != "method_error"
-                                else None)
+    if status == "data_error":
+        metrics = None  # no trustworthy episode to score against
+    elif ep is not None and (metrics is None or status not in EXECUTED_STATUSES):
+        metrics = _stopped_metrics(env, ep, plan) if status in ("timeout", "sim_error") else _unexecuted_metrics(ep, plan)
     timings["total_s"] = time.perf_counter() - t0
-    row.update(status=status, error=error, arm=arm)
-    for k in ("goa_deg", "goa_executed_deg", "success", "ts", "topa_deg", "position_error_m", "dtw_m",
-              "table_width", "ik_failures_plan", "object_dropped"):
+    row = _base_row(spec, ds, episode_id, ck, privileged, ep)
+    row.update(status=status, error=error, arm=arm, **_metric_fields(metrics or {"success": False}))
+    row.update({k: round(v, 4) for k, v in timings.items()})
+    row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return row
+
+
+def _metric_fields(metrics: dict[str, Any]) -> dict[str, Any]:
+    """The row's metric fields as plain JSON values (non-finite floats become null)."""
+    out: dict[str, Any] = {}
+    for k in METRIC_FIELDS:
         v = metrics.get(k)
         if isinstance(v, float | np.floating):
             v = float(v) if math.isfinite(v) else None
@@ -218,17 +320,36 @@ def run_episode(spec: RunSpec, episode_id: str) -> dict[str, Any]:
             v = bool(v)
         elif isinstance(v, np.integer):
             v = int(v)
-        row[k] = v
-    row.update({k: round(v, 4) for k, v in timings.items()})
+        out[k] = v
+    return out
+
+
+def failure_row(spec: RunSpec, episode_id: str, status: str, error: str, *, checkpoint_hash: str,
+                privileged: bool) -> dict[str, Any]:
+    """The row of an episode whose worker died or was killed, written by the parent (nothing of the
+    execution survives, so it is scored as not executed)."""
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.data.schema import DatasetError
+
+    ds = Dataset(spec.dataset_root)
+    try:
+        ep = ds.load(episode_id, verify=True)
+    except DatasetError:
+        ep = None
+    row = _base_row(spec, ds, episode_id, checkpoint_hash, privileged, ep)
+    metrics = _unexecuted_metrics(ep, None) if ep is not None else {"success": False}
+    row.update(status=status, error=error, arm="", **_metric_fields(metrics))
     row["finished_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     return row
 
 
-def _run_episode_star(args: tuple[RunSpec, str]) -> dict[str, Any]:
-    return run_episode(*args)
+def _pool_task(task: tuple[RunSpec, str], begin: Callable[[Any], None]) -> dict[str, Any]:
+    spec, episode_id = task
+    return run_episode(spec, episode_id, begin)
 
 
-def _worker_init() -> None:
+def worker_init() -> None:
+    """One thread per worker process: workers are the parallelism (numpy/torch/OpenMP would oversubscribe)."""
     os.environ["OMP_NUM_THREADS"] = "1"
     with contextlib.suppress(Exception):
         import torch
@@ -237,39 +358,6 @@ def _worker_init() -> None:
 
 
 # ----------------------------------------------------------------------------- run files
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    """Rows of a run file; a torn last line (a killed writer) is ignored."""
-    if not path.exists():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
-
-
-def append_row(path: Path, row: dict[str, Any]) -> None:
-    line = (json.dumps(row, sort_keys=True) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, line)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _repair(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Rewrite a run file with only its complete rows (atomic), dropping a torn tail."""
-    from h2g_bench.data.io import atomic_write_text
-
-    atomic_write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
-
-
 def run_file(out: Path, spec: RunSpec) -> Path:
     name = f"{spec.name}__{spec.split}__seed{spec.seed}.jsonl"
     return out / spec.suite / name
@@ -284,39 +372,55 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
         on_row: Callable[[dict[str, Any]], None] | None = None,
         checkpoint_hash: str | None = None) -> tuple[Path, list[dict[str, Any]]]:
     """Run ``episodes``; with ``resume``, rows already there count as done when they are still valid:
-    same episode content (``episode_sha256`` against the manifest) and, when ``checkpoint_hash`` is
-    given, the same weights."""
-    from tqdm import tqdm
-
+    same episode file content (hashed on disk), same settings and, when ``checkpoint_hash`` is given,
+    the same weights. One run at a time may write a run file (a lock)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor '{executor}'; known: {', '.join(EXECUTORS)}")
     path = run_file(out, spec)
     path.parent.mkdir(parents=True, exist_ok=True)
-    existing = read_rows(path)
+    with run_lock(path):
+        rows = _prepare(path, spec, resume=resume, overwrite=overwrite, progress=progress,
+                        checkpoint_hash=checkpoint_hash)
+        _execute(spec, path, rows, episodes, workers=workers, executor=executor, progress=progress, on_row=on_row,
+                 checkpoint_hash=checkpoint_hash)
+    return path, rows
+
+
+def _prepare(path: Path, spec: RunSpec, *, resume: bool, overwrite: bool, progress: bool,
+             checkpoint_hash: str | None) -> list[dict[str, Any]]:
+    """The rows of ``path`` that stand (after --overwrite / --resume); the file is left holding exactly them."""
+    existing, torn = read_rows_and_tail(path)
     if existing and not (resume or overwrite):
         raise RunExistsError(
             f"{path} already has {len(existing)} rows; pass --resume to finish it or --overwrite to start again")
-    if overwrite and path.exists():
-        path.unlink()
-        existing = []
-    if resume and path.exists():
-        raw_lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
-        from h2g_bench.data.io import Dataset
+    if overwrite:
+        if path.exists():
+            path.unlink()
+        return []
+    if not resume or not path.exists():
+        return existing
+    from h2g_bench.data.io import Dataset
 
-        ds = Dataset(spec.dataset_root)
-        keep, stale = _still_valid(existing, ds, checkpoint_hash)
-        if stale:
-            # rows of changed episodes or of other weights are set aside (never deleted) and recomputed
-            with open(path.with_suffix(".stale.jsonl"), "a") as f:
-                f.writelines(json.dumps(r, sort_keys=True) + "\n" for r in stale)
-            if progress:
-                print(f"[h2g-bench] {len(stale)} rows of {path.name} were computed on other episode contents or "
-                      f"another checkpoint: set aside in {path.with_suffix('.stale.jsonl').name}, recomputing")
-        keep, upgraded = _add_task_fields(keep, ds)
-        if len(raw_lines) != len(existing) or stale or upgraded:
-            _repair(path, keep)
-        existing = keep
-    done = {(r["episode_id"]) for r in existing}
+    ds = Dataset(spec.dataset_root)
+    keep, stale = _still_valid(existing, ds, spec, checkpoint_hash)
+    if stale:
+        set_aside(path, stale)  # rows of changed episodes, other weights or settings: kept, never read as results
+        if progress:
+            print(f"[h2g-bench] {len(stale)} rows of {path.name} were computed on other episode contents, another "
+                  f"checkpoint or other settings: set aside in {stale_path(path).name}, recomputing")
+    keep, upgraded = _upgrade_rows(keep, ds, spec)
+    if torn or stale or upgraded:
+        rewrite_rows(path, keep)
+    return keep
+
+
+def _execute(spec: RunSpec, path: Path, rows: list[dict[str, Any]], episodes: list[str], *, workers: int,
+             executor: str, progress: bool, on_row: Callable[[dict[str, Any]], None] | None,
+             checkpoint_hash: str | None) -> None:
+    from tqdm import tqdm
+
+    done = {r["episode_id"] for r in rows}
     todo = [e for e in episodes if e not in done]
-    rows = list(existing)
     bar = tqdm(total=len(episodes), initial=len(episodes) - len(todo), desc=f"{spec.name} on {spec.suite}/{spec.split}",
                unit="ep", disable=not progress)
 
@@ -328,51 +432,114 @@ def run(spec: RunSpec, *, episodes: list[str], out: Path, workers: int = 1, exec
         if on_row:
             on_row(row)
 
-    args = [(spec, e) for e in todo]
-    if executor == "ray":
+    try:
+        for row in _rows(spec, todo, workers=workers, executor=executor, checkpoint_hash=checkpoint_hash):
+            take(row)
+    finally:
+        bar.close()
+
+
+def _rows(spec: RunSpec, todo: list[str], *, workers: int, executor: str,
+          checkpoint_hash: str | None) -> Iterator[dict[str, Any]]:
+    from h2g_bench.registry import get_method_class, is_privileged
+
+    privileged = is_privileged(get_method_class(spec.method))
+
+    def on_failure(episode_id: str, status: str, message: str, begin_info: Any) -> dict[str, Any]:
+        info = begin_info or {}
+        return failure_row(spec, episode_id, status, message,
+                           checkpoint_hash=info.get("checkpoint_hash", checkpoint_hash or ""),
+                           privileged=info.get("privileged", privileged))
+
+    if executor == "inline":
+        yield from (run_episode(spec, e) for e in todo)
+    elif executor == "ray":
         from h2g_bench.ray_backend import run_on_ray
 
-        for row in run_on_ray(args, workers):
-            take(row)
-    elif workers <= 1:
-        for a in args:
-            take(_run_episode_star(a))
+        yield from run_on_ray(_pool_task, [(spec, e) for e in todo], workers,
+                              on_failure=lambda task, status, msg: on_failure(task[1], status, msg, None))
     else:
-        import multiprocessing as mp
+        from h2g_bench.process_pool import run_isolated
 
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_worker_init, maxtasksperchild=50) as pool:
-            for row in pool.imap_unordered(_run_episode_star, args):
-                take(row)
-    bar.close()
-    return path, rows
+        yield from run_isolated(_pool_task, [(spec, e) for e in todo], workers=max(1, workers),
+                                hard_limit_s=spec.timeout_s + KILL_GRACE_S if spec.timeout_s > 0 else math.inf,
+                                on_failure=lambda task, status, msg, info: on_failure(task[1], status, msg, info),
+                                initializer=worker_init)
 
 
-def _add_task_fields(rows: list[dict[str, Any]], ds: Dataset) -> tuple[list[dict[str, Any]], bool]:
-    """Rows kept on resume, with the task fields of :func:`episode_task_fields` that rows written before
-    they were recorded lack (read from the very episode file the row scored, which resume has checked)."""
-    def lacks(r: dict[str, Any]) -> bool:
-        return any(k not in r for k in TASK_FIELDS)
-
-    if not any(map(lacks, rows)):
-        return rows, False
-    return [{**r, **episode_task_fields(ds.load(r["episode_id"]))} if lacks(r) else r for r in rows], True
+UPGRADED_FIELDS = (*TASK_FIELDS, "privileged", "settings")
 
 
-def _still_valid(rows: list[dict[str, Any]], ds: Dataset,
+def upgrade_row(row: dict[str, Any], *, privileged: bool, settings: dict[str, Any]) -> dict[str, Any]:
+    """A row of an earlier version in today's form, where that is exact without recomputing.
+
+    ``privileged`` is the method's declaration and ``settings`` those its run was made with (a legacy
+    row only records them in its label); a key gains the settings as :meth:`RunSpec.key` writes it. A
+    row that never executed its plan but says ``success: true`` (the old rule scored failures as if
+    the object had stayed put) becomes a failure: nothing else about it changes, because nothing ran.
+    """
+    r = dict(row)
+    r.setdefault("privileged", bool(privileged))
+    if "settings" not in r:
+        r["settings"] = dict(sorted(settings.items()))
+        if settings:
+            r["key"] += "|" + json.dumps(r["settings"], sort_keys=True, separators=(",", ":"))
+    if r.get("status") not in EXECUTED_STATUSES and r.get("success"):
+        r["success"] = False
+    return r
+
+
+def _upgrade_rows(rows: list[dict[str, Any]], ds: Dataset, spec: RunSpec) -> tuple[list[dict[str, Any]], bool]:
+    """Rows kept on resume, upgraded by :func:`upgrade_row`, with the task fields of
+    :func:`episode_task_fields` filled from the very episode file the row scored (resume has checked it)."""
+    from h2g_bench.registry import get_method_class, is_privileged
+
+    privileged = is_privileged(get_method_class(spec.method))
+    out = []
+    for r in rows:
+        new = upgrade_row(r, privileged=privileged, settings=spec.settings)
+        if any(k not in new for k in TASK_FIELDS):
+            new.update(episode_task_fields(ds.load(new["episode_id"])))
+        out.append(new)
+    return out, out != rows
+
+
+def _still_valid(rows: list[dict[str, Any]], ds: Dataset, spec: RunSpec,
                  checkpoint_hash: str | None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Split rows into (still valid for the dataset ``ds`` and the weights at hand, stale)."""
+    """Split rows into (still valid for the files of ``ds``, the weights and the settings at hand, stale).
+
+    Compared is the hash of each episode file as it is on disk now, not the manifest's claim: a file
+    that changed under an unchanged manifest must be recomputed (and is then refused as a data_error).
+    Rows from before ``settings`` were recorded are only the defaults' rows when their run had no
+    label (``--set`` needed one), so a labelled legacy run is recomputed.
+    """
+    from h2g_bench.data.io import sha256_file
+
+    on_disk: dict[str, str | None] = {}
+
+    def file_hash(eid: str) -> str | None:
+        if eid not in on_disk:
+            p = ds.episode_path(eid)
+            on_disk[eid] = sha256_file(p) if p.exists() else None
+        return on_disk[eid]
+
     keep, stale = [], []
     for r in rows:
         eid = r.get("episode_id")
         if eid not in ds.rows:
             ok = False
         elif "episode_sha256" in r:
-            ok = r["episode_sha256"] == ds.rows[eid]["sha256"]
+            ok = r["episode_sha256"] == ds.rows[eid]["sha256"] == file_hash(eid)
         else:  # rows from before episode hashes were recorded: valid on the very same dataset only
             ok = bool(ds.hash) and r.get("dataset_hash") == ds.hash
         if checkpoint_hash is not None and r.get("checkpoint_hash") != checkpoint_hash:
             ok = False
+        if "privileged" not in r and r.get("status") in ("timeout", "sim_error"):
+            ok = False  # scored at the start pose by an earlier version; today's scores where it stopped
+        if "settings" in r:
+            ok = ok and r["settings"] == spec.settings
+        else:
+            ok = ok and not spec.settings and spec.name == spec.method
         (keep if ok else stale).append(r)
     return keep, stale
 

@@ -11,6 +11,11 @@ from h2g_bench.data.schema import Episode
 
 TS_MAX_POINTS = 200  # both trajectories are resampled to at most this many points before FastDTW
 
+# A row's status (h2g_bench.runner documents each). Only executed rows — the plan ran to its end —
+# can be successes; every other status is a failure whatever the object's final position.
+STATUSES = ("ok", "ik_failure", "method_error", "timeout", "sim_error", "crashed", "data_error")
+EXECUTED_STATUSES = ("ok", "ik_failure")
+
 
 def score_episode(episode: Episode, *, final_object_pose: np.ndarray, executed_tcp_positions: np.ndarray,
                   executed_grasp_pose: np.ndarray | None, planned_grasp_pose: np.ndarray | None,

@@ -26,7 +26,56 @@ class Faulty(BaseMethod):
 
 
 class Replay(BaseMethod):
+    """The oracle's plan under the old ``needs_episode`` spelling: it must be marked privileged all the same."""
+
     needs_episode = True
 
     def plan(self, episode, *, rng):
         return umi_plan(episode)
+
+
+class Raises(BaseMethod):
+    """Fails on every episode: it must score zero, wherever the object starts."""
+
+    def plan(self, demo, *, rng):
+        raise RuntimeError("no plan")
+
+
+class ExitsProcess(BaseMethod):
+    """Kills its worker process on one episode (what a segfault or an OOM kill looks like)."""
+
+    def plan(self, demo, *, rng):
+        import os
+
+        if demo.id == "test-000-01":
+            os._exit(3)
+        raise RuntimeError("no plan")
+
+
+class CallsSysExit(BaseMethod):
+    def plan(self, demo, *, rng):
+        import sys
+
+        sys.exit(3)
+
+
+class SwallowsExceptions(BaseMethod):
+    """A retry loop that catches Exception: it must not outlive --timeout."""
+
+    def plan(self, demo, *, rng):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60:
+            try:
+                time.sleep(0.05)
+            except Exception:  # noqa: S110 — the point of this method
+                pass
+        raise RuntimeError("gave up")
+
+
+class EditsTheDemo(BaseMethod):
+    """Tries to move the target onto the object's start through the demonstration it was given."""
+
+    def plan(self, demo, *, rng):
+        demo.arrays["object_pose_end"][:] = demo.arrays["object_pose_start"]
+        raise RuntimeError("unreachable if the demo is read-only")
+

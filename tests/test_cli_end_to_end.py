@@ -1,7 +1,11 @@
 """The user's commands on the smoke suite: run → leaderboard, render, data stats/validate/show."""
 
 import json
+import math
+import re
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from h2g_bench.cli import main
@@ -11,15 +15,40 @@ def test_run_then_leaderboard(smoke, tmp_path, capsys):
     args = ["run", "--method", "oracle", "--dataset", str(smoke.root), "--suite", "smoke", "--out", str(tmp_path / "runs"),
             "--workers", "1", "--quiet", "--limit", "2"]
     assert main(args) == 0
-    out = capsys.readouterr().out
-    assert "SR" in out and "TOPA" in out
+    _check_summary_against_rows(capsys.readouterr().out, n=2)
     assert main(args) == 2  # the same run again without --resume: refused, nothing lost
     assert "--resume" in capsys.readouterr().err
     assert main([*args, "--resume"]) == 0
     assert main(["leaderboard", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "lb")]) == 0
     csv = (tmp_path / "lb" / "leaderboard.csv").read_text()
-    assert csv.startswith("method,suite,split,group,n,") and "oracle,smoke,test,all,2," in csv
+    assert csv.startswith("method,suite,split,checkpoint_hash,seed,variants,privileged,group,n,")
+    assert "oracle,smoke,test,,0,1,True,all,2," in csv
     assert (tmp_path / "lb" / "tables.md").exists() and (tmp_path / "lb" / "metrics_smoke.png").exists()
+
+
+def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The 95 % Wilson score interval (%), written out here rather than taken from h2g_bench.metrics."""
+    p, d = k / n, 1 + z * z / n
+    mid, half = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return 100 * (mid - half), 100 * (mid + half)
+
+
+def _check_summary_against_rows(out: str, n: int) -> None:
+    """The numbers `run` prints are those of the rows it wrote (the file it names): n, the success
+    rate with its interval, and the mean GOA, TS (a missing TS counts 0) and TOPA."""
+    rows = [json.loads(line) for line in Path(re.search(r"→ (\S+\.jsonl)", out).group(1)).read_text().splitlines()]
+    assert len(rows) == n == int(re.search(r"^n=(\d+)", out, re.M).group(1)), out
+
+    def printed(label: str) -> list[float]:  # value, interval low, interval high
+        return [float(x) for x in re.search(rf"{label}\s+([-\d.]+)\S*\s+\[([-\d.]+), ([-\d.]+)\]", out).groups()]
+
+    k = sum(bool(r["success"]) for r in rows)
+    assert printed("SR") == pytest.approx([100 * k / n, *_wilson(k, n)], abs=0.0051), out  # printed with 2 decimals
+    for label, field, missing_as, digits in (("GOA", "goa_deg", None, 2), ("TS", "ts", 0.0, 4),
+                                             ("TOPA", "topa_deg", None, 2)):
+        values = [v if isinstance(v, float | int) and math.isfinite(v) else missing_as for v in (r.get(field) for r in rows)]
+        mean = float(np.mean([v for v in values if v is not None]))
+        assert printed(label)[0] == pytest.approx(mean, abs=0.51 * 10 ** -digits), (label, out)
 
 
 def test_data_commands(smoke, tmp_path, capsys):

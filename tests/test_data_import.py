@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -48,14 +49,34 @@ def test_import_round_trips_what_was_recorded_and_derives_the_rest(smoke, record
                                                                             orig.attrs["release_index"])
             assert abs(got.attrs["hand_scale"] / orig.attrs["hand_scale"] - 1) < 0.2  # from the keypoints' bones
             assert got.attrs["grasp_type"] == "unknown"
-        assert 0.0 <= got.attrs["pair_similarity"] <= 1.0
+        _check_pair_similarity(got, orig, derived=i == 0)
         cm = got.arrays["contact_map_start"]
         assert cm.max() > 0.5 and cm.min() >= 0.0  # the hand touches the object at the grasp frame
-    rows = {r["episode_id"]: r for r in ds.rows.values()}
-    assert all(r["flagged"] in ("0", "1") for r in rows.values())
+        # test-split episodes passed the oracle replay when generated; imported, they pass it again,
+        # and the manifest's flag is that replay's verdict
+        replay = got.extra["oracle_replay"]
+        assert replay["valid"] and replay["success"], (eid, replay)
+        assert ds.rows[eid]["flagged"] == "0"
+    assert ds.meta["counts"]["flagged"] == 0
     # the suite runs on it: the oracle executes an imported episode
     assert main(["run", "--method", "oracle", "--dataset", str(out), "--split", "test", "--limit", "1", "--workers", "1",
                  "--out", str(tmp_path / "runs"), "--quiet"]) == 0
+
+
+def _check_pair_similarity(got, orig, derived: bool) -> None:
+    """The imported pair similarity is the paper's TS between the UMI path and the hand contact
+    centre over the episode's own windows, and close to what the generator measured on the same
+    motion. The generator uses a fixed point of the true hand, the importer the centroid of the
+    observed contact region, so they differ: on the smoke suite (revision 3) by 0.022 and 0.024
+    with the annotated windows and object poses, by 0.163 where both are derived."""
+    from h2g_bench.metrics import trajectory_similarity
+
+    a, b = got.attrs["grasp_index"], got.attrs["release_index"]
+    g0, g1 = got.attrs["hand_grasp_index"], got.attrs["hand_release_index"]
+    ts = trajectory_similarity(got.arrays["gripper_poses"][a : b + 1, :3, 3], got.truth["hand_contact_centre"][g0 : g1 + 1])
+    assert got.attrs["pair_similarity"] == pytest.approx(ts, abs=1e-12)
+    tol = 0.2 if derived else 0.03
+    assert abs(got.attrs["pair_similarity"] - orig.attrs["pair_similarity"]) < tol, (got.id, tol)
 
 
 @pytest.mark.parametrize("breakage,file,field", [
@@ -87,3 +108,37 @@ def test_an_existing_dataset_is_not_replaced_without_overwrite(recordings, tmp_p
     with pytest.raises(DatasetError, match="already exists"):
         import_recordings(src, out, progress=False, validate_physics=False)
     assert (out / "keep.txt").read_text() == "mine"
+
+
+def _tree(root) -> dict[str, bytes]:
+    """Every file below ``root`` with its bytes: equal before and after means nothing was written."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("bad", ["../x", "../../x", "<absolute>", "a/b", ".hidden", ""])
+def test_an_object_id_that_names_another_folder_is_refused_before_anything_is_written(recordings, tmp_path, capsys,
+                                                                                       bad):
+    src, ids = recordings
+    bad = str(tmp_path / "abs") if bad == "<absolute>" else bad
+    meta_path = src / "episodes" / ids[1] / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    planted = src / "objects" / bad  # ("objects" / an absolute id is the absolute path)
+    if not planted.exists():  # a real object where the id points: an unchecked importer reads it, then writes there
+        shutil.copytree(src / "objects" / meta["object_id"], planted)
+    meta_path.write_text(json.dumps({**meta, "object_id": bad}))
+    out = tmp_path / "out"
+    before = _tree(tmp_path)  # --out's parent, the recording (and the planted object) included
+    with pytest.raises(DatasetError) as e:
+        import_recordings(src, out, progress=False, validate_physics=False)
+    assert repr(bad) in str(e.value) and "meta.json [field 'object_id']" in str(e.value), str(e.value)
+    assert main(["data", "import", str(src), "--out", str(out), "--quiet", "--no-physics"]) == 2
+    assert repr(bad) in capsys.readouterr().err
+    assert _tree(tmp_path) == before and not out.exists() and not list(tmp_path.glob(".out.importing*"))
+
+
+def test_an_episode_folder_whose_name_is_not_an_id_is_refused(recordings, tmp_path):
+    src, ids = recordings
+    (src / "episodes" / ids[1]).rename(src / "episodes" / "take 2")
+    with pytest.raises(DatasetError, match="episode folder name 'take 2' is not a valid id"):
+        import_recordings(src, tmp_path / "out", progress=False, validate_physics=False)
+    assert not (tmp_path / "out").exists()

@@ -89,7 +89,7 @@ def test_resume_recomputes_rows_of_changed_episodes_or_other_weights(smoke, tmp_
     key = lambda r: r["episode_id"]  # noqa: E731
     assert [comparable(r) for r in sorted(resumed, key=key)] == [comparable(r) for r in sorted(full, key=key)]
     assert len(read_rows(path)) == 3
-    set_aside = read_rows(path.with_suffix(".stale.jsonl"))  # kept, not deleted
+    set_aside = read_rows(path.with_name(path.name + ".stale"))  # kept, not deleted
     assert sorted(r["episode_id"] for r in set_aside) == sorted(r["episode_id"] for r in rows[:2])
 
 
@@ -118,7 +118,8 @@ def _fixed_rows():
                      "episode_id": f"e{i}", "seed": 0, "status": "ok" if i < 9 else "method_error",
                      "success": i < 8, "goa_deg": float(i) if i < 9 else None, "ts": 0.9 if i < 9 else 0.0,
                      "topa_deg": 10.0 + i, "demonstrator": "adult_male", "viewpoint": "exo_topdown",
-                     "motion": "flip" if i < 3 else "in_plane", "plan_s": 0.1, "total_s": 1.0})
+                     "motion": "flip" if i < 3 else "in_plane", "plan_s": 0.1, "total_s": 1.0,
+                     "privileged": False})
     return rows
 
 
@@ -126,7 +127,7 @@ def test_table_rendering_from_fixed_rows_matches_expected_text(tmp_path):
     agg = aggregate(pd.DataFrame(_fixed_rows()))
     row = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "all")].iloc[0]
     assert row["n"] == 10 and row["SR_pct"] == 80.0 and row["GOA_n"] == 9 and row["GOA_deg"] == 4.0
-    assert row["TOPA_deg"] == 14.5 and row["n_failed"] == 1
+    assert row["TOPA_deg"] == 14.5 and row["n_error"] == 1
     md, tex = render_tables(agg, "mini")
     line = next(ln for ln in md.splitlines() if ln.startswith("| CosmoH2G | 10 |"))
     assert line.startswith(f"| CosmoH2G | 10 | 4.00 [{row['GOA_low']:.2f}, {row['GOA_high']:.2f}] | "
@@ -141,7 +142,7 @@ def test_test_split_is_broken_down_by_demonstrated_motion():
     flip = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "motion=flip")].iloc[0]
     rest = agg[(agg["method"] == "cosmoh2g") & (agg["group"] == "motion=in_plane")].iloc[0]
     assert (flip["n"], flip["SR_pct"], flip["GOA_deg"]) == (3, 100.0, 1.0)  # e0–e2
-    assert (rest["n"], rest["SR_pct"], rest["n_failed"]) == (7, 71.43, 1)  # e3–e7 succeed, e9 failed
+    assert (rest["n"], rest["SR_pct"], rest["n_error"]) == (7, 71.43, 1)  # e3–e7 succeed, e9 failed
     md, tex = render_tables(agg, "mini")
     section = md.split("## By demonstrated motion")[1]
     head = next(ln for ln in section.splitlines() if ln.startswith("| Method"))

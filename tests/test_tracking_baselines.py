@@ -97,7 +97,9 @@ def test_plans_are_proper_and_follow_the_observed_tracks(smoke, name):
     g0, g1 = manipulation_window(demo)
     assert len(p.poses) == g1 - g0 + 1
     # corrupt the tracks during the manipulation (a tracker that froze): the plan changes with them
-    demo.arrays["object_tracks_2d"][g0 + 1 :] = demo.arrays["object_tracks_2d"][g0]
+    frozen = demo.arrays["object_tracks_2d"].copy()  # a Demo's arrays are read-only: build the edited one
+    frozen[g0 + 1 :] = frozen[g0]
+    demo.arrays["object_tracks_2d"] = frozen
     q = m.plan(demo, rng=np.random.default_rng(0)).validate()
     assert np.degrees(geodesic_angle(p.poses[-1, :3, :3], q.poses[-1, :3, :3])) > 5.0 or \
         np.linalg.norm(p.poses[-1, :3, 3] - q.poses[-1, :3, 3]) > 0.02

@@ -8,7 +8,7 @@ resumed, or spread over several sittings:
 - a checkpoint is current when its ``provenance.json`` names the dataset's training split
   (``split_hash``); an interrupted training resumes from its ``train_state``;
 - every run is continued with ``--resume``, which recomputes only the rows that are missing or whose
-  episode file or checkpoint changed; the rows it sets aside (``*.stale.jsonl``) are removed after,
+  episode file or checkpoint changed; the rows it sets aside (``*.jsonl.stale``) are removed after,
   since git keeps the old rows.
 
 Usage: python tools/rebuild_results.py [--revision N] [--only train|runs|leaderboard] [--dry-run]
@@ -96,7 +96,10 @@ def main() -> int:
             if label:
                 cmd += ["--label", label]
             sh(cmd, a.dry_run)
-        for f in sorted((RUNS_DIR / "mini").glob("*.stale.jsonl")):  # set aside by --resume; git keeps them
+        from h2g_bench.run_files import STALE_SUFFIXES
+
+        stale = sorted(f for f in (RUNS_DIR / "mini").iterdir() if f.name.endswith(STALE_SUFFIXES))
+        for f in stale:  # set aside by --resume; git keeps them
             print(f"- {f}: rows of other episodes or weights, removed")
             if not a.dry_run:
                 f.unlink()

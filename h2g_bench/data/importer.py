@@ -30,8 +30,11 @@ Every episode is then replayed by the oracle on the simulated robot: failures ar
 exactly as generated training episodes are.
 
 Bad input raises :class:`~h2g_bench.data.schema.DatasetError` naming the file and the field, before
-anything is written; the dataset is assembled in a temporary folder beside ``out`` and moved into
-place only when complete, so an interrupted or failed import leaves nothing half-written.
+anything is written — an episode folder name or ``object_id`` that is not a plain id
+(:func:`h2g_bench.data.ids.check_id`: no ``..``, no separators, not absolute) included, since both
+name folders that are read and written. The dataset is assembled in a temporary folder beside
+``out`` and moved into place only when complete, so an interrupted or failed import leaves nothing
+half-written.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from h2g_bench.data.ids import check_id, resolve_inside
 from h2g_bench.data.io import atomic_write_json, dataset_hash, save_episode, write_manifest
 from h2g_bench.data.schema import (
     CATEGORIES,
@@ -149,7 +153,7 @@ def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, 
         return cache[object_id]
     from h2g_bench.sim.assets import MeshError, load_mesh
 
-    folder = src / "objects" / object_id
+    folder = resolve_inside(src / "objects", object_id, path=src / "objects", field="object_id")
     meshes = [p for p in sorted(folder.glob("mesh.*")) if p.suffix.lower() in MESH_SUFFIXES] if folder.exists() else []
     if not meshes:
         raise DatasetError(folder / "mesh.obj", None, f"no mesh for object '{object_id}' ({'/'.join(MESH_SUFFIXES)})")
@@ -178,12 +182,15 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
     from h2g_bench.metrics import trajectory_similarity
 
     src = Path(src)
-    folder = src / "episodes" / episode_id
+    check_id(episode_id, what="episode folder name", path=src / "episodes", field=None)
+    folder = resolve_inside(src / "episodes", episode_id, path=src / "episodes", field=None)
     meta_path = folder / "meta.json"
     meta = _json(meta_path)
     for name, typ in META_REQUIRED.items():
         if not isinstance(meta.get(name), typ):
             raise DatasetError(meta_path, name, f"missing or not a {typ.__name__}")
+    # the object id names folders where the recording is read and the dataset written
+    check_id(meta["object_id"], what="object id", path=meta_path, field="object_id")
     for name, typ in META_OPTIONAL.items():
         if name in meta and not (isinstance(meta[name], typ) or (typ is float and isinstance(meta[name], int))):
             raise DatasetError(meta_path, name, f"expected {typ.__name__}")
@@ -310,7 +317,8 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
 
     src, out = Path(src), Path(out)
     ep_root = src / "episodes"
-    ids = sorted(p.name for p in ep_root.iterdir() if p.is_dir()) if ep_root.is_dir() else []
+    # hidden folders (.git, .ipynb_checkpoints) are not episodes; every other name must be a valid id
+    ids = sorted(p.name for p in ep_root.iterdir() if p.is_dir() and not p.name.startswith(".")) if ep_root.is_dir() else []
     if not ids:
         raise DatasetError(ep_root, None, "no episode folders (see `h2g-bench data import --help` for the layout)")
     if out.exists() and not overwrite:
@@ -323,14 +331,15 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
         shutil.rmtree(tmp)
     try:
         rows = []
-        for oid, o in objects.items():
-            (tmp / "objects" / oid).mkdir(parents=True, exist_ok=True)
-            (tmp / "objects" / oid / "mesh.obj").write_bytes(obj_bytes(o["mesh"]))
+        for oid, o in objects.items():  # ids checked by read_recording; the resolve is a second guard
+            mesh_file = resolve_inside(tmp, f"objects/{oid}/mesh.obj", path=src / "objects", field="object_id")
+            mesh_file.parent.mkdir(parents=True, exist_ok=True)
+            mesh_file.write_bytes(obj_bytes(o["mesh"]))
         for ep in tqdm(episodes, desc="importing", unit="ep", disable=not progress):
             replay = oracle_replay(ep, objects[ep.attrs["object_id"]]["mesh"]) if validate_physics else None
             ep.extra["oracle_replay"] = replay
             rel = f"episodes/{ep.id}.npz"
-            sha = save_episode(ep, tmp / rel)
+            sha = save_episode(ep, resolve_inside(tmp, rel, path=src / "episodes", field=None))
             meta = json.loads((src / "episodes" / ep.id / "meta.json").read_text())
             rows.append({
                 "episode_id": ep.id, "object_id": ep.attrs["object_id"], "split": meta["split"],
@@ -364,6 +373,8 @@ def write_recording(ep: Episode, mesh_path: str | Path, root: str | Path, split:
     executable description of the layout, and how the tests build a recording from generated data.
     The ``with_*`` switches leave out what a recorder may not have, so the importer derives it."""
     root = Path(root)
+    for field, value in (("object_id", ep.attrs["object_id"]), ("episode_id", ep.id)):  # they name folders
+        check_id(value, what=field.replace("_", " "), path=root, field=field)
     odir = root / "objects" / ep.attrs["object_id"]
     odir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(mesh_path, odir / f"mesh{Path(mesh_path).suffix}")

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from h2g_bench.data.ids import check_id, check_manifest_row, resolve_inside
 from h2g_bench.data.schema import (
     FORMAT_VERSION,
     DatasetError,
@@ -117,22 +118,34 @@ def save_episode(ep: Episode, path: str | os.PathLike) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def load_episode(path: str | os.PathLike, validate: bool = True) -> Episode:
+def load_episode(path: str | os.PathLike, validate: bool = True, data: bytes | None = None) -> Episode:
+    """Read (and validate) one episode file; ``data`` is its bytes when the caller already read them.
+
+    Whatever is wrong with the file — truncated zip, corrupt deflate stream, a mangled ``.npy`` header,
+    bad JSON, a schema violation — comes out as a :class:`DatasetError` naming the file (and the
+    member or field where known), never as zlib's or numpy's own exception.
+    """
     path = Path(path)
-    if not path.exists():
+    if data is None and not path.exists():
         raise DatasetError(path, None, "episode file not found")
+    raw: dict[str, np.ndarray] = {}
+    member = None
     try:
-        with np.load(path, allow_pickle=False) as z:
-            raw = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
-        raise DatasetError(path, None, f"not a readable .npz file (truncated or corrupt?): {e}") from e
+        with np.load(io.BytesIO(data) if data is not None else path, allow_pickle=False) as z:
+            for member in z.files:
+                raw[member] = z[member]
+    except Exception as e:  # zipfile, zlib, numpy's header parser and tokenizer all raise their own types
+        raise DatasetError(path, member, f"not a readable .npz file (truncated or corrupt?): "
+                                         f"{type(e).__name__}: {e}") from e
     if "__attrs__" not in raw:
         raise DatasetError(path, "__attrs__", "missing")
     try:
         attrs = json.loads(str(raw.pop("__attrs__").reshape(-1)[0]))
         extra = json.loads(str(raw.pop("__extra__", np.array(["{}"])).reshape(-1)[0]))
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, IndexError) as e:
         raise DatasetError(path, "__attrs__", f"invalid JSON: {e}") from e
+    if not isinstance(attrs, dict) or not isinstance(extra, dict):
+        raise DatasetError(path, "__attrs__", "must hold a JSON object")
     truth = {k[len("truth/"):]: v for k, v in raw.items() if k.startswith("truth/")}
     arrays = {k: v for k, v in raw.items() if not k.startswith("truth/")}
     ep = Episode(arrays=arrays, truth=truth, attrs=attrs, extra=extra)
@@ -202,7 +215,10 @@ class Dataset:
             missing = set(MANIFEST_COLUMNS) - set(reader.fieldnames or [])
             if missing:
                 raise DatasetError(manifest, sorted(missing)[0], "column missing from the manifest header")
-            self.rows = {r["episode_id"]: r for r in reader}
+            self.rows: dict[str, dict[str, str]] = {}
+            for r in reader:  # ids are checked here, once: episode_path / mesh_path join them into paths
+                check_manifest_row(r, path=manifest, line=reader.line_num)
+                self.rows[r["episode_id"]] = r
         if verify_hashes:
             self.verify()
 
@@ -230,15 +246,34 @@ class Dataset:
         return sorted(ids)
 
     def episode_path(self, episode_id: str) -> Path:
+        """The row's ``file`` (checked when the manifest was read), refused if it resolves outside
+        the dataset (a symlink leading out of it)."""
         if episode_id not in self.rows:
             raise KeyError(f"episode '{episode_id}' is not in {self.root / 'manifest.csv'}")
-        return self.root / self.rows[episode_id]["file"]
+        return resolve_inside(self.root, self.rows[episode_id]["file"], path=self.root / "manifest.csv", field="file")
 
-    def load(self, episode_id: str) -> Episode:
-        return load_episode(self.episode_path(episode_id))
+    def load(self, episode_id: str, verify: bool = False) -> Episode:
+        """One episode; with ``verify``, refused unless the file's bytes hash to its manifest row's sha256
+        (what an evaluation scores must be the file the dataset's hash vouches for)."""
+        path = self.episode_path(episode_id)
+        if not verify:
+            return load_episode(path)
+        try:
+            data = path.read_bytes()
+        except OSError as e:
+            raise DatasetError(path, None, f"episode file of '{episode_id}' cannot be read: {e}") from e
+        actual, expected = hashlib.sha256(data).hexdigest(), self.rows[episode_id]["sha256"]
+        if actual != expected:
+            raise DatasetError(path, None, f"content hash {actual} differs from manifest.csv's {expected} "
+                                           "(file changed or corrupt; regenerate or restore it)")
+        return load_episode(path, data=data)
 
     def mesh_path(self, object_id: str) -> Path:
-        return self.root / "objects" / object_id / "mesh.obj"
+        """``objects/<object_id>/mesh.obj``; the id is checked here too, because callers pass ids read
+        from episode files (``Episode.object_id``), not only from the manifest."""
+        objects = self.root / "objects"
+        check_id(object_id, what="object id", path=objects, field="object_id")
+        return resolve_inside(self.root, f"objects/{object_id}/mesh.obj", path=objects, field="object_id")
 
     def mesh(self, object_id: str):
         from h2g_bench.sim.assets import load_mesh
@@ -252,7 +287,7 @@ class Dataset:
     def verify(self) -> None:
         """Check every file against its manifest hash and the dataset hash."""
         for eid, r in self.rows.items():
-            p = self.root / r["file"]
+            p = self.episode_path(eid)
             if not p.exists():
                 raise DatasetError(p, None, f"episode file of '{eid}' is missing")
             if sha256_file(p) != r["sha256"]:

@@ -43,8 +43,16 @@ class DatasetError(ValueError):
     def __init__(self, path: Any, field: str | None, message: str):
         self.path = str(path)
         self.field = field
+        self.message = message
         where = f"{self.path}" + (f" [field '{field}']" if field else "")
         super().__init__(f"{where}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Rebuild from the constructor's arguments: the default pickles ``self.args`` (the one
+        formatted message) and calls ``DatasetError(message)``, which fails in the process that
+        unpickles it — a worker's error would kill the pool's result thread and hang the run.
+        ``__dict__`` goes along as the state, so notes and attributes added later survive too."""
+        return type(self), (self.path, self.field, self.message), self.__dict__
 
 
 @dataclass(frozen=True)
@@ -156,9 +164,16 @@ class Episode(_Fields):
         return self.truth["hand_contact_centre"][a : b + 1]
 
     def to_demo(self, mesh: Any = None) -> Demo:
-        arrays = {k: v for k, v in self.arrays.items() if FIELDS[k].method_visible}
+        """The method-visible part as read-only copies: editing a Demo can never edit the scored episode."""
+        arrays = {k: _read_only_copy(v) for k, v in self.arrays.items() if FIELDS[k].method_visible}
         attrs = {k: v for k, v in self.attrs.items() if not SCALARS[k][1]}
-        return Demo(arrays=arrays, attrs=attrs, mesh=mesh)
+        return Demo(arrays=arrays, attrs=attrs, mesh=None if mesh is None else mesh.copy())
+
+
+def _read_only_copy(a: np.ndarray) -> np.ndarray:
+    out = np.array(a, copy=True)
+    out.flags.writeable = False
+    return out
 
 
 @dataclass

@@ -31,6 +31,7 @@ MODEL_FILE, CONFIG_FILE, PROVENANCE_FILE = "model.pt", "config.json", "provenanc
 
 class LearnedMethod(BaseMethod):
     learned = True
+    inference_settings: ClassVar[tuple[str, ...] | None] = ()  # nothing, unless a method lists its own
     default_overrides: ClassVar[dict[str, Any]] = {}  # what a registered variant changes (ablations)
     checkpoint_dir: ClassVar[Path | None] = None
 

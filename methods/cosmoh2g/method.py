@@ -60,6 +60,7 @@ class CosmoH2GMethod(LearnedMethod):
 
     config_class = CosmoH2GConfig
     checkpoint_dir = CHECKPOINT_DIR
+    inference_settings = ("sampler", "sample_steps")  # how the trained denoiser is sampled, not what it is
 
     def __init__(self, config: CosmoH2GConfig | None = None):
         super().__init__(config)

@@ -1,0 +1,179 @@
+"""A fault-isolated process pool: no task can hang it, kill it or take other tasks down with it.
+
+``multiprocessing.Pool`` is the wrong tool for running third-party code: a worker that calls
+``os._exit`` (what a segfault or an OOM kill looks like from Python), or a result that cannot be
+unpickled, leaves ``imap`` waiting forever, and a task that ignores its time limit holds a worker
+for good. Here every worker owns one pipe; the parent sends it one task at a time, watches all
+pipes with :func:`multiprocessing.connection.wait`, and
+
+* when a worker dies, turns its task into ``on_failure(task, "crashed", why)`` and starts a new worker;
+* when a task runs past its deadline (``hard_limit_s`` after the worker said it began the timed part),
+  kills the worker (SIGKILL: nothing in the task can catch it) and reports ``"timeout"`` the same way;
+* when a worker dies before beginning its first task twice in a row (the task's setup itself kills
+  the process, e.g. a method that cannot be loaded), stops with :class:`WorkerStartupError` instead of
+  burning every task.
+
+Workers are persistent (they keep whatever state the task function caches, e.g. a loaded model) and
+are recycled after ``max_tasks_per_worker`` tasks to bound leaks. Task functions receive a ``begin``
+callback and call it, with a small JSON-able payload, when the part of the task the deadline
+applies to starts (loading a checkpoint is not counted against an episode's time limit).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import signal
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+SETUP_LIMIT_S = 900.0  # a worker may spend this long before it begins a task (imports, loading a model)
+
+
+class WorkerStartupError(RuntimeError):
+    """Workers die before they can begin any task: nothing can be run this way."""
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Connection
+    task: tuple[int, Any] | None = None
+    sent_at: float = 0.0
+    began_at: float | None = None
+    begin_info: Any = None
+    done: int = 0
+
+
+def _worker_main(conn: Connection, fn: Callable[..., Any], initializer: Callable[[], None] | None) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    if initializer is not None:
+        initializer()
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        if msg is None:
+            return
+        i, task = msg
+
+        def begin(info: Any = None, _i: int = i) -> None:
+            conn.send(("begin", _i, info))
+
+        try:
+            result = fn(task, begin)
+        except BaseException as e:  # noqa: BLE001 — a task must never take its worker down silently
+            conn.send(("error", i, f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=5)}"))
+            continue
+        try:
+            conn.send(("done", i, result))
+        except Exception as e:  # an unpicklable result: report it instead of dying mid-send
+            conn.send(("error", i, f"result could not be sent to the parent: {type(e).__name__}: {e}"))
+
+
+def run_isolated(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: Iterable[Any], *, workers: int,
+                 hard_limit_s: float, on_failure: Callable[[Any, str, str, Any], Any],
+                 initializer: Callable[[], None] | None = None, max_tasks_per_worker: int = 50,
+                 poll_s: float = 0.5) -> Iterator[Any]:
+    """Run ``fn(task, begin)`` for every task on ``workers`` processes; yield results as they finish.
+
+    ``on_failure(task, status, message, begin_info)`` builds the result of a task whose worker died
+    (``"crashed"``), overran ``hard_limit_s`` (``"timeout"``) or raised past ``fn`` (``"crashed"``:
+    ``fn`` is expected to turn its own errors into results). ``begin_info`` is what the task passed to
+    ``begin`` (None if it never began). Results come in completion order.
+    """
+    ctx = mp.get_context("spawn")
+    queue: deque[tuple[int, Any]] = deque(enumerate(tasks))
+    pool: list[_Worker] = []
+    startup_deaths = 0
+
+    def start() -> _Worker:
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=_worker_main, args=(child, fn, initializer), daemon=True)
+        p.start()
+        child.close()
+        return _Worker(process=p, conn=parent)
+
+    def stop(w: _Worker, kill: bool = False) -> None:
+        with contextlib.suppress(Exception):
+            if kill:
+                w.process.kill()
+            else:
+                w.conn.send(None)
+        w.process.join(timeout=5)
+        if w.process.is_alive():
+            w.process.kill()
+            w.process.join()
+        w.conn.close()
+        pool.remove(w)
+
+    def dispatch(w: _Worker) -> None:
+        w.task = queue.popleft()
+        w.sent_at, w.began_at, w.begin_info = time.monotonic(), None, None
+        w.conn.send(w.task)
+
+    def fail(w: _Worker, status: str, message: str) -> Any:
+        nonlocal startup_deaths
+        assert w.task is not None
+        if w.began_at is None and w.done == 0 and status == "crashed":
+            startup_deaths += 1
+            if startup_deaths >= 2:
+                raise WorkerStartupError(f"worker processes die before beginning a task ({message}); "
+                                         "the task's setup (e.g. loading the method) kills the process")
+        out = on_failure(w.task[1], status, message, w.begin_info)
+        stop(w, kill=True)
+        return out
+
+    try:
+        while queue or any(w.task is not None for w in pool):
+            while queue and len(pool) < workers:
+                pool.append(start())
+            for w in pool:
+                if w.task is None and queue:
+                    dispatch(w)
+            busy = [w for w in pool if w.task is not None]
+            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=poll_s)
+            now = time.monotonic()
+            for w in list(busy):
+                if w.conn in ready:
+                    try:
+                        kind, _i, payload = w.conn.recv()
+                    except (EOFError, OSError):
+                        yield fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
+                        continue
+                    if kind == "begin":
+                        w.began_at, w.begin_info = now, payload
+                        continue
+                    task, w.task = w.task, None
+                    w.done += 1
+                    startup_deaths = 0
+                    if kind == "done":
+                        yield payload
+                    else:
+                        yield on_failure(task[1], "crashed", payload, w.begin_info)
+                    if w.done >= max_tasks_per_worker:
+                        stop(w)
+                elif w.process.sentinel in ready and not w.conn.poll():
+                    yield fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
+                elif w.began_at is not None and now - w.began_at > hard_limit_s:
+                    yield fail(w, "timeout", f"killed after {hard_limit_s:g} s (the task ignored its time limit)")
+                elif w.began_at is None and now - w.sent_at > SETUP_LIMIT_S:
+                    yield fail(w, "timeout", f"killed after {SETUP_LIMIT_S:g} s of setup without beginning")
+    finally:
+        for w in list(pool):
+            stop(w, kill=bool(w.task is not None))
+
+
+def _exitcode(w: _Worker) -> Any:
+    w.process.join(timeout=2)
+    code = w.process.exitcode
+    if code is not None and code < 0:
+        with contextlib.suppress(ValueError):
+            return f"{code}, {signal.Signals(-code).name}"
+    return code
