@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
+from plan_checks import assert_spans_the_demonstration, contact_offsets
 
 from h2g_bench.geometry import tcp_to_keypoints
 from h2g_bench.learning.samples import demo_inputs, gripper_targets
@@ -154,15 +155,20 @@ def test_checkpoint_that_does_not_match_the_code_is_an_error(tiny_checkpoint, tm
 
 
 @pytest.mark.parametrize("sampler", ["ddpm", "ddim"])
-def test_plans_are_finite_proper_and_reproducible(tiny_checkpoint, smoke, sampler):
+def test_plans_follow_the_demonstrated_contact_and_are_reproducible(tiny_checkpoint, smoke, sampler):
+    # the positions come from the hand's contact centres (Eqs. 3-5), so even this barely trained
+    # model grasps and releases where the hand did. Measured on smoke test-000-00 (revision 3): grasp
+    # 11.5 mm from the true contact centre with either sampler, release 8.8 mm (ddpm) / 9.2 mm (ddim)
     m = CosmoH2G.load(tiny_checkpoint)
-    demo = smoke.demo(smoke.episode_ids("test")[0])
+    eid = smoke.episode_ids("test")[0]
+    demo = smoke.demo(eid)
     p = m.plan(demo, rng=np.random.default_rng(1), sampler=sampler, steps=20).validate()
     q = m.plan(demo, rng=np.random.default_rng(1), sampler=sampler, steps=20).validate()
-    R = p.poses[:, :3, :3]
-    assert np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-9)
-    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-9)
-    assert p.arm in ("left", "right") and len(p.poses) == len(p.timestamps)
+    ep = smoke.load(eid)
+    assert_spans_the_demonstration(p, ep)
+    grasp, release = contact_offsets(p, ep)
+    assert grasp < 0.02 and release < 0.02, (grasp, release)
+    assert p.arm in ("left", "right")
     assert np.array_equal(p.poses, q.poses)
 
 
@@ -188,8 +194,12 @@ def test_single_stage_baselines_have_no_keyframe_stage_and_round_trip(smoke, tmp
     m.save(tmp_path / "ck")
     m2 = cls.load(tmp_path / "ck")
     assert m2.checkpoint_hash() == m.checkpoint_hash()
-    p = m2.plan(smoke.demo(smoke.episode_ids("test")[0]), rng=np.random.default_rng(0), steps=10).validate()
-    assert np.allclose(np.linalg.det(p.poses[:, :3, :3]), 1.0)
+    # the loaded weights behave as the saved ones (save rounds the live model to its float16 storage,
+    # so the two plan bit-identically), over the demonstrated manipulation window
+    eid = smoke.episode_ids("test")[0]
+    p, q = (k.plan(smoke.demo(eid), rng=np.random.default_rng(0), steps=10).validate() for k in (m, m2))
+    np.testing.assert_array_equal(q.poses, p.poses)
+    assert_spans_the_demonstration(q, smoke.load(eid))
     with pytest.raises(CheckpointError, match="stage1"):  # a two-stage checkpoint is not a single-stage one
         cfgj = json.loads((tmp_path / "ck" / "config.json").read_text())
         cfgj["config"].update(single_stage=False, stage2="ours", denoiser="transformer")

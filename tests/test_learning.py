@@ -92,9 +92,10 @@ def test_action_codes_round_trip_and_noisy_codes_decode_to_proper_rotations(rep)
     assert np.allclose(dets, 1.0)
 
 
-def _toy_problem():
+def _toy_problem(dropout: float = 0.0):
+    """A small regression; ``dropout`` > 0 makes training draw from torch's global generator."""
     torch.manual_seed(0)
-    net = torch.nn.Sequential(torch.nn.Linear(2, 16), torch.nn.Tanh(), torch.nn.Linear(16, 1))
+    net = torch.nn.Sequential(torch.nn.Linear(2, 16), torch.nn.Tanh(), torch.nn.Dropout(dropout), torch.nn.Linear(16, 1))
 
     def loss(step, rng, gen):
         x = torch.as_tensor(rng.normal(size=(32, 2)), dtype=torch.float32)
@@ -103,25 +104,53 @@ def _toy_problem():
     return net, loss
 
 
-def test_training_loss_falls_and_resume_reproduces_an_uninterrupted_run(tmp_path):
-    net, loss = _toy_problem()
+# dropout: ACT and Im2Flow2Act train with it, and its draws come from torch's global generator,
+# which the resume state must carry (the per-step generators do not cover it)
+@pytest.mark.parametrize("dropout", [0.0, 0.1])
+def test_training_loss_falls_and_resume_reproduces_an_uninterrupted_run(tmp_path, dropout):
+    net, loss = _toy_problem(dropout)
     ema_full, res = train(net, loss, steps=40, lr=1e-2, seed=5, workdir=tmp_path / "a", name="toy",
                           checkpoint_every=20, log_every=10, progress=False)
     assert res.log[-1]["loss"] < 0.5 * res.log[0]["loss"]
     full = [p.detach().clone() for p in net.parameters()]
 
-    net2, loss2 = _toy_problem()
+    net2, loss2 = _toy_problem(dropout)
     train(net2, loss2, steps=20, lr=1e-2, seed=5, workdir=tmp_path / "b", name="toy", checkpoint_every=20,
           log_every=10, progress=False)
-    net3, loss3 = _toy_problem()  # a fresh process would rebuild the module, then resume
+    assert not all(torch.equal(a, b) for a, b in zip(full, net2.parameters()))  # half-way is not the end
+    torch.manual_seed(123)  # whatever the global generator did in between (a fresh process)
+    net3, loss3 = _toy_problem(dropout)  # a fresh process would rebuild the module, then resume
     ema3, res3 = train(net3, loss3, steps=40, lr=1e-2, seed=5, workdir=tmp_path / "b", name="toy",
                        checkpoint_every=20, log_every=10, progress=False)
     assert res3.steps == 40 and len(res3.log) == 4
     for a, b in zip(full, net3.parameters()):
-        assert torch.allclose(a, b, atol=1e-6)
+        assert torch.equal(a, b)  # bit-exact: the same draws in the same order
     for a, b in zip(ema_full.parameters(), ema3.parameters()):
-        assert torch.allclose(a, b, atol=1e-6)
+        assert torch.equal(a, b)
     assert (tmp_path / "b" / "toy.log.csv").read_text().count("\n") == 5
+    assert torch.load(tmp_path / "b" / "toy.state.pt", weights_only=True)["step"] == 40  # safe to read
+
+
+class _Payload:
+    """What an unsafe pickle could carry: loading it must not construct it."""
+
+    def __reduce__(self):
+        return (print, ("executed",))
+
+
+@pytest.mark.parametrize("state,match", [
+    ({"module": {}, "payload": _Payload()}, "not a resume state this h2g-bench reads safely"),
+    ({"module": {}, "step": 3, "log": []}, "format 1"),  # before the RNG state was saved
+])
+def test_a_resume_state_that_is_unsafe_or_old_is_refused_naming_the_file(tmp_path, capsys, state, match):
+    from h2g_bench.registry import CheckpointError
+
+    torch.save(state, tmp_path / "toy.state.pt")
+    net, loss = _toy_problem()
+    with pytest.raises(CheckpointError, match=match) as e:
+        train(net, loss, steps=5, lr=1e-2, seed=5, workdir=tmp_path, name="toy", progress=False)
+    assert str(tmp_path / "toy.state.pt") in str(e.value) and "--no-resume" in str(e.value)
+    assert "executed" not in capsys.readouterr().out
 
 
 def test_conditional_unet_shapes_film_and_horizon_check():

@@ -4,7 +4,7 @@ constraint on a constructed case."""
 import numpy as np
 import trimesh
 
-from h2g_bench.geometry import make_pose, transform_points
+from h2g_bench.geometry import make_pose, random_rotation, transform_points
 from h2g_bench.grasping import gripper_points
 from h2g_bench.grippers import G1
 from h2g_bench.methods.common.position import (
@@ -72,10 +72,20 @@ def test_ik_feasibility_moves_only_unreachable_frames_and_respects_limits():
 
 
 def test_contact_centre_follows_the_contact_vertices():
+    # a hand whose points 10..14 sit 3 mm from the object (inside the 1 cm contact threshold) around
+    # the point c; every other point is at least 5 cm away. The hand then moves rigidly, so the
+    # contact centre of frame t is where the motion takes c: known without averaging any points.
     rng = np.random.default_rng(1)
-    hand = rng.normal(size=(5, 50, 3)) * 0.05
-    obj = hand[0, :5] + 0.001  # the first five points touch the object in frame 0
-    v = contact_vertices(hand[0], obj)
-    assert set(v.tolist()) >= set(range(5))
-    c = contact_centres(hand, v)
-    np.testing.assert_allclose(c[2], hand[2, v].mean(0))
+    c = np.array([0.45, 0.10, 0.75])
+    offsets = 0.004 * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 0]])  # centred on c
+    far = c + rng.normal(size=(50, 3)) * 0.01
+    far += 0.05 * (far - c) / np.linalg.norm(far - c, axis=1, keepdims=True)  # ≥ 5 cm from c
+    hand0 = far.copy()
+    hand0[10:15] = c + offsets
+    obj = hand0[10:15] + np.array([0.0, 0.0, -0.003])  # the object's surface 3 mm below those points
+    v = contact_vertices(hand0, obj)
+    assert v.tolist() == [10, 11, 12, 13, 14]
+    motions = [make_pose(random_rotation(rng), rng.normal(size=3) * 0.05) for _ in range(4)]
+    hand = np.stack([hand0] + [transform_points(T, hand0) for T in motions])
+    np.testing.assert_allclose(contact_centres(hand, v), np.stack([c] + [T[:3, :3] @ c + T[:3, 3] for T in motions]),
+                               atol=1e-12)

@@ -8,12 +8,14 @@ what keeps ``leaderboard/`` honest: a retrained checkpoint without rerun rows fa
 from __future__ import annotations
 
 import fnmatch
+import hashlib
 import json
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from plan_checks import assert_spans_the_demonstration, contact_offsets
 
 from h2g_bench.registry import available_methods, get_method_class
 
@@ -57,8 +59,10 @@ def test_committed_test_rows_come_from_the_shipped_weights(name):
     rows_file = RUNS / f"{name}__test__seed0.jsonl"
     assert rows_file.exists(), f"no committed leaderboard run for {name}: h2g-bench run --method {name} --suite mini"
     rows = [json.loads(line) for line in rows_file.read_text().splitlines() if line.strip()]
-    prov = json.loads((get_method_class(name).shipped_checkpoint() / "provenance.json").read_text())
-    assert {r["checkpoint_hash"] for r in rows} == {prov["checkpoint_hash"][: len(rows[0]["checkpoint_hash"])]}
+    path = get_method_class(name).shipped_checkpoint()
+    weights = hashlib.sha256((path / "model.pt").read_bytes()).hexdigest()[:16]  # what runs record
+    assert json.loads((path / "provenance.json").read_text())["checkpoint_hash"] == weights
+    assert {r["checkpoint_hash"] for r in rows} == {weights}
     # scored on exactly the episodes (ids and file contents) the oracle's rows were scored on
     oracle = [json.loads(line) for line in (RUNS / "oracle__test__seed0.jsonl").read_text().splitlines()]
     assert {(r["episode_id"], r["episode_sha256"]) for r in rows} == {(r["episode_id"], r["episode_sha256"])
@@ -68,14 +72,33 @@ def test_committed_test_rows_come_from_the_shipped_weights(name):
     assert not [r["episode_id"] for r in rows if r["status"] == "method_error"]
 
 
+# The farthest (m) any smoke test episode's planned grasp lay from the true hand contact centre at
+# the grasp frame, measured with the shipped weights (DDIM, 10 steps, rng 0; smoke revision 3,
+# torch 2.13.0 CPU). The test allows 1.5 times as much: loose for sampling noise, tight enough that
+# a decoding or frame error (poses off by decimetres, or at the origin) fails. The spread is the
+# methods' own: the weak single-stage baselines grasp far from the object.
+GRASP_OFFSET_M = {
+    "cosmoh2g": 0.0160, "cosmoh2g-matrix": 0.0160, "cosmoh2g-no-contact-map": 0.0160,
+    "cosmoh2g-no-end-action": 0.0160, "cosmoh2g-quat": 0.1943, "direct": 0.0268, "dit": 0.0315,
+    "track2act": 0.0373, "act": 0.0504, "im2flow2act": 0.3317, "diffusion-policy": 0.5054,
+}
+
+
+def test_every_learned_method_has_a_measured_grasp_offset():
+    assert set(GRASP_OFFSET_M) == set(LEARNED)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LEARNED)
 def test_shipped_checkpoint_plans_every_smoke_test_episode(smoke, name):
     m = get_method_class(name).from_defaults()
+    offsets = {}
     for eid in smoke.episode_ids("test"):
         p = m.plan(smoke.demo(eid), rng=np.random.default_rng(0), sampler="ddim", steps=10).validate()
-        R = p.poses[:, :3, :3]
-        assert np.all(np.isfinite(p.poses)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-9), eid
+        ep = smoke.load(eid)
+        assert_spans_the_demonstration(p, ep)
+        offsets[eid] = contact_offsets(p, ep)[0]
+    assert max(offsets.values()) <= 1.5 * GRASP_OFFSET_M[name], offsets
 
 
 @pytest.mark.parametrize("name", LEARNED)

@@ -2,8 +2,13 @@
 resume, a CSV log and a loss-curve PNG.
 
 Batches are drawn by the caller's ``loss_fn(step, rng)`` with ``rng = default_rng([seed, step])``
-and torch noise from a generator seeded the same way, so a resumed run continues with exactly the
-draws an uninterrupted run would have made: same seed → same weights, interrupted or not.
+and torch noise from a generator seeded the same way; what draws from torch's global generator
+(dropout) continues from its saved state. So a resumed run continues with exactly the draws an
+uninterrupted run would have made: same seed → same weights, interrupted or not.
+
+The resume state holds tensors and plain containers only and is read with ``weights_only=True``:
+a state file is scratch data that may come from anywhere (a shared folder, a copied run), and a
+full unpickle would run whatever code it names.
 """
 
 from __future__ import annotations
@@ -11,16 +16,23 @@ from __future__ import annotations
 import copy
 import csv
 import io
+import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from h2g_bench.data.io import atomic_write_bytes, atomic_write_text
+from h2g_bench.registry import CheckpointError
+
+# 2: + torch's global RNG state (dropout), everything loadable with weights_only=True. States of
+# format 1 lack that RNG state, so resuming from one would not be exact: they are refused.
+STATE_FORMAT = 2
 
 
 @dataclass
@@ -43,6 +55,24 @@ def _save(obj: dict, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def load_state(path: Path) -> dict[str, Any]:
+    """A resume state written by :func:`train`, read without unpickling arbitrary objects.
+
+    A file that holds anything but tensors and plain containers, is damaged, or has another
+    :data:`STATE_FORMAT` is a :class:`CheckpointError` naming it and saying how to start over.
+    """
+    start_over = "delete it (or train with --no-resume) to start this network's training over"
+    try:
+        st = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as e:
+        raise CheckpointError(f"{path}: not a resume state this h2g-bench reads safely ({e}); {start_over}") from e
+    if not isinstance(st, dict) or st.get("format") != STATE_FORMAT:
+        found = st.get("format", 1) if isinstance(st, dict) else type(st).__name__
+        raise CheckpointError(f"{path}: resume state of format {found}, this h2g-bench writes {STATE_FORMAT} "
+                              f"(an older one cannot resume exactly); {start_over}")
+    return st
+
+
 def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.Generator], torch.Tensor], *,
           steps: int, lr: float, seed: int, workdir: str | Path, name: str, weight_decay: float = 0.0,
           ema_decay: float = 0.999, checkpoint_every: int = 500, log_every: int = 25, resume: bool = True,
@@ -60,15 +90,16 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
     ema = copy.deepcopy(module).requires_grad_(False)
     step, log = 0, []
     if resume and state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=False)
+        st = load_state(state_path)
         module.load_state_dict(st["module"])
         ema.load_state_dict(st["ema"])
         opt.load_state_dict(st["opt"])
+        torch.set_rng_state(st["torch_rng"])
         step, log = int(st["step"]), list(st["log"])
 
     def checkpoint() -> None:
-        _save({"module": module.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(), "step": step,
-               "log": log, "seed": seed}, state_path)
+        _save({"format": STATE_FORMAT, "module": module.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
+               "torch_rng": torch.get_rng_state(), "step": step, "log": log, "seed": seed}, state_path)
         write_log(log, workdir / f"{name}.log.csv")
 
     bar = None
