@@ -1,0 +1,103 @@
+"""The committed result rows are what today's code computes on the data they name (issue 18).
+
+``tests/fixtures/mini-sample`` holds two evaluation objects of the default ``mini`` suite
+(test-009, test-037: 14 episodes over the three evaluation splits), byte for byte: their files hash to
+the ``episode_sha256`` the committed rows record. That ties ``leaderboard/runs`` to real data on every
+machine, CI's fresh clone included, where ``mini`` itself (30 min to generate) is not cached; and it
+lets the tests re-execute committed rows. test-009-02 is a ``retarget`` row whose plan never ran while
+its object started inside the success radius — the case that used to count as a success.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from h2g_bench.data.io import Dataset
+from h2g_bench.run_files import read_rows
+from h2g_bench.runner import CIRCUMSTANCE_FIELDS, RunSpec, run
+
+ROOT = Path(__file__).resolve().parent.parent
+RUNS = ROOT / "leaderboard" / "runs" / "mini"
+SAMPLE = Path(__file__).resolve().parent / "fixtures" / "mini-sample"
+# The fixture is a dataset of its own (its dataset_hash differs from mini's); everything else of a row
+# must be reproduced, apart from where and when it was computed.
+NOT_COMPARED = (*CIRCUMSTANCE_FIELDS, "dataset_hash")
+
+
+@pytest.fixture(scope="module")
+def sample() -> Dataset:
+    return Dataset(SAMPLE, verify_hashes=True)
+
+
+def _committed(name: str) -> dict[str, dict]:
+    return {r["episode_id"]: r for r in read_rows(RUNS / name)}
+
+
+def test_every_committed_row_of_the_sample_objects_scored_exactly_these_files(sample):
+    seen = 0
+    for f in sorted(RUNS.glob("*__seed0.jsonl")):
+        for r in read_rows(f):
+            if r["episode_id"] in sample.rows:
+                assert r["episode_sha256"] == sample.rows[r["episode_id"]]["sha256"], (f.name, r["episode_id"])
+                assert r["split"] == sample.rows[r["episode_id"]]["split"]
+                seen += 1
+    assert seen == 172  # 22 runs: 9 test episodes × 18 test runs + 1 hand-scale × 2 + 4 viewpoint × 2
+
+
+def test_no_committed_row_that_never_executed_counts_as_a_success():
+    for f in sorted(RUNS.glob("*.jsonl")):
+        bad = [r["episode_id"] for r in read_rows(f) if r["status"] not in ("ok", "ik_failure") and r["success"]]
+        assert not bad, (f.name, bad)
+    assert _committed("retarget__test__seed0.jsonl")["test-009-02"]["status"] == "method_error"
+
+
+def _rerun(sample, tmp_path, method, split, label="", settings=None):
+    eps = sample.episode_ids(split)
+    spec = RunSpec(method=method, suite="mini", split=split, dataset_root=str(sample.root), label=label,
+                   method_kwargs=settings or {})
+    _, rows = run(spec, episodes=eps, out=tmp_path, workers=2, progress=False)
+    return {r["episode_id"]: r for r in rows}
+
+
+def _same(fresh: dict[str, dict], committed: dict[str, dict]) -> None:
+    for eid, row in fresh.items():
+        want = {k: v for k, v in committed[eid].items() if k not in NOT_COMPARED}
+        got = {k: v for k, v in row.items() if k not in NOT_COMPARED}
+        assert got == want, (eid, {k: (got.get(k), want.get(k)) for k in set(got) | set(want)
+                                   if got.get(k) != want.get(k)})
+
+
+@pytest.mark.parametrize("method", ["oracle", "retarget", "computed"])
+def test_non_learned_methods_reproduce_their_committed_rows(sample, tmp_path, method):
+    _same(_rerun(sample, tmp_path, method, "test"), _committed(f"{method}__test__seed0.jsonl"))
+
+
+@pytest.mark.parametrize("split", ["hand-scale", "viewpoint"])
+def test_the_oracle_reproduces_its_committed_generalisation_rows(sample, tmp_path, split):
+    _same(_rerun(sample, tmp_path, "oracle", split), _committed(f"oracle__{split}__seed0.jsonl"))
+
+
+def _same_plans(fresh: dict[str, dict], committed: dict[str, dict]) -> None:
+    """A learned method's rows: the same run identity and the same planned grasp, to float32 noise.
+
+    The network's output moves by ~1e-5° between CPU kernel families (measured on this fixture against
+    the committed rows, 1 or 2 torch threads alike: |ΔGOA| ≤ 1e-5° on 17 of 18 plans, 0.197° on one
+    DDIM plan whose position optimisation took another branch). Contact physics amplifies such noise —
+    the same measurement flipped the success of test-037-01 under both samplers — so executed metrics
+    are bit-reproducible only on the machine type that computed them; the plan is what is checked.
+    """
+    diffs = []
+    for eid, row in fresh.items():
+        want = committed[eid]
+        for k in ("key", "checkpoint_hash", "episode_sha256", "privileged", "settings", "episode_seed"):
+            assert row[k] == want[k], (eid, k)
+        diffs.append(abs(row["goa_deg"] - want["goa_deg"]))
+    assert max(diffs) < 0.5 and sorted(diffs)[len(diffs) // 2] < 1e-4, diffs
+
+
+@pytest.mark.slow  # ~60 s of DDPM-500 and DDIM-50 sampling
+def test_the_shipped_cosmoh2g_reproduces_its_committed_plans(sample, tmp_path):
+    _same_plans(_rerun(sample, tmp_path, "cosmoh2g", "test"), _committed("cosmoh2g__test__seed0.jsonl"))
+    ddim = _rerun(sample, tmp_path, "cosmoh2g", "test", label="cosmoh2g-ddim50",
+                  settings={"sampler": "ddim", "sample_steps": 50})
+    _same_plans(ddim, _committed("cosmoh2g-ddim50__test__seed0.jsonl"))
