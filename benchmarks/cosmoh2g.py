@@ -21,8 +21,8 @@ import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
-from h2g_bench.data.suites import ensure_suite
 from h2g_bench.metrics import bootstrap_mean
+from h2g_bench.synth.suites import ensure_suite
 
 
 def training(ck: Path) -> None:

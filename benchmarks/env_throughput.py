@@ -26,7 +26,7 @@ def main() -> None:
     import mujoco
 
     from h2g_bench.data.io import Dataset
-    from h2g_bench.data.suites import ensure_suite
+    from h2g_bench.synth.suites import ensure_suite
 
     ds = Dataset(args.dataset or ensure_suite(args.suite, workers=1))
     ep = ds.episode_ids("test")[0]

@@ -12,8 +12,8 @@ import tempfile
 import time
 
 import h2g_bench  # noqa: F401
-from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import GENERATOR_REVISION, SUITES, generator_config, plan_units, run_units
+from h2g_bench.synth.generator import GeneratorConfig
+from h2g_bench.synth.suites import GENERATOR_REVISION, SUITES, generator_config, plan_units, run_units
 
 
 def run(units, workers: int, cfg: GeneratorConfig) -> tuple[float, int]:

@@ -8,8 +8,8 @@ For each object of the chosen units of the ``full`` plan (default: the first 8 e
 which every suite shares) it plans ``--tasks`` tasks of each motion kind with the generator's own
 planner (start pose, grasp, hand placement, reachable motion; no demonstration, no validation) and
 tallies how each ended. A second table follows every hand placement the planner attempted
-(:func:`h2g_bench.data.generator.place_demonstration_grasp`): how often the hand fit fails and why
-(:func:`h2g_bench.data.grasp_synthesis.fit_hand`), how often the imitation bound rejects, and how
+(:func:`h2g_bench.synth.generator.place_demonstration_grasp`): how often the hand fit fails and why
+(:func:`h2g_bench.synth.grasp_synthesis.fit_hand`), how often the imitation bound rejects, and how
 far the hand's contact centre lies from the UMI's jaw centre, along the jaws' closing axis (x) and
 across it (y–z), against ``max_centre_offset``. ``--set`` changes fields of the revision's preset
 (values parsed as JSON where they can be), e.g. ``--set max_centre_offset=0.012``.
@@ -26,10 +26,10 @@ import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data import generator as gen
-from h2g_bench.data.hand import HandModel
-from h2g_bench.data.objects import make_object
-from h2g_bench.data.suites import REVISIONS, SUITES, object_id, plan_units
 from h2g_bench.learning.fit import parse_overrides
+from h2g_bench.synth.hand import HandModel
+from h2g_bench.synth.objects import make_object
+from h2g_bench.synth.suites import REVISIONS, SUITES, object_id, plan_units
 
 
 class _Recorder:

@@ -23,8 +23,8 @@ import time
 import numpy as np
 
 import h2g_bench  # noqa: F401
-from h2g_bench.data.generator import GeneratorConfig
-from h2g_bench.data.suites import REVISIONS, SUITES, object_id, plan_units, run_units
+from h2g_bench.synth.generator import GeneratorConfig
+from h2g_bench.synth.suites import REVISIONS, SUITES, object_id, plan_units, run_units
 
 
 def build(units, cfg: GeneratorConfig, workers: int) -> tuple[list[dict], float]:

@@ -16,9 +16,9 @@ import numpy as np
 
 import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
-from h2g_bench.data.suites import suite_root
 from h2g_bench.geometry import invert_pose
 from h2g_bench.metrics import trajectory_similarity
+from h2g_bench.synth.suites import suite_root
 
 PAPER = (0.957, 0.958)  # mean, median of the paper's retained pairs
 

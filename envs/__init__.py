@@ -11,5 +11,5 @@ def register_envs() -> None:
     for env_id in ENV_IDS:
         for full in (env_id, f"h2g_bench/{env_id}"):
             if full not in gym.registry:
-                gym.register(id=full, entry_point="h2g_bench.envs.place:PlaceEnv", max_episode_steps=None,
+                gym.register(id=full, entry_point="h2g_bench.make_env:make_place_env", max_episode_steps=None,
                              disable_env_checker=False)

@@ -40,7 +40,7 @@ CLOSED_BELOW = 0.5  # gripper command below this counts as "holding" for the man
 class PlaceEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
 
-    def __init__(self, dataset: str | Path | Dataset | None = None, suite: str = "mini", split: str = "test",
+    def __init__(self, dataset: str | Path | Dataset | None = None, split: str = "test",
                  control_mode: str = "ee_pose", arm: str = "auto", render_mode: str | None = None,
                  camera: str = "third_person", max_episode_steps: int = 600,
                  episodes: list[str] | None = None):
@@ -56,7 +56,6 @@ class PlaceEnv(gym.Env):
         self.camera = camera
         self.max_episode_steps = int(max_episode_steps)
         self._dataset_arg = dataset
-        self._suite = suite
         self.split = split
         self._episode_ids = episodes
         self._dataset: Dataset | None = dataset if isinstance(dataset, Dataset) else None
@@ -89,13 +88,14 @@ class PlaceEnv(gym.Env):
     # ------------------------------------------------------------------------------ data
     @property
     def dataset(self) -> Dataset:
+        """The dataset episodes come from. A suite name is resolved to its dataset above the env
+        (``gym.make`` goes through :func:`h2g_bench.make_env.make_place_env`), so the env itself knows
+        only the dataset format, not how datasets are built."""
         if self._dataset is None:
-            if self._dataset_arg is not None:
-                self._dataset = Dataset(self._dataset_arg)
-            else:
-                from h2g_bench.data.suites import ensure_suite
-
-                self._dataset = Dataset(ensure_suite(self._suite))
+            if self._dataset_arg is None:
+                raise ValueError("PlaceEnv needs a dataset: PlaceEnv(dataset=DIR), or "
+                                 "gym.make('H2G-Place-v0', suite='mini') to use a suite's dataset")
+            self._dataset = Dataset(self._dataset_arg)
         return self._dataset
 
     def _pick_episode(self, options: dict[str, Any]) -> tuple[Episode, Any]:
@@ -118,33 +118,63 @@ class PlaceEnv(gym.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         episode, mesh = self._pick_episode(options)
+        arm = self._choose_arm(episode, options.get("arm", self.arm_option))
+        self._load_scene(episode, mesh)
+        self._initialize_episode(episode, arm)
+        return self._obs(), {"demo": episode.to_demo(mesh), "episode_id": episode.id, "arm": self.arm}
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_action(action)
+        info: dict[str, Any] = {"ik_failure": False}
+        grip = self._apply_action(a, info)
+        self.sim.step()
+        self._steps += 1
+        self._record(grip.get(self.arm, 1.0))
+        obs = self._obs()
+        terminated, truncated, reward = self._evaluate(grip.get(self.arm, 1.0))
+        if terminated or truncated:
+            info["metrics"] = self.episode_metrics()
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------------------ hooks
+    # One job each, in the order reset and step call them (ManiSkill's _load_scene /
+    # _initialize_episode / evaluate / _get_obs): a variant of the task overrides one, not the loop.
+    def _choose_arm(self, episode: Episode, arm: str) -> str:
+        """The arm that executes: as asked, or for "auto" the one on the object's side of the table."""
+        if arm == "auto":
+            arm = "left" if episode.arrays["object_pose_start"][1, 3] >= 0 else "right"
+        if arm not in ARMS:
+            raise ValueError(f"options['arm'] must be 'left', 'right' or 'auto', got {arm!r}")
+        return arm
+
+    def _load_scene(self, episode: Episode, mesh: Any) -> None:
+        """Build the episode's scene (robot, table, the object at its start, the target marker)."""
         if self.sim is not None:
             self.sim.close_renderer()
         # forget the previous episode first: an interrupted reset must not leave its scene looking current
         self.sim, self._episode = None, None
         self._reset_record()
-        arm = options.get("arm", self.arm_option)
-        if arm == "auto":
-            arm = "left" if episode.arrays["object_pose_start"][1, 3] >= 0 else "right"
-        if arm not in ARMS:
-            raise ValueError(f"options['arm'] must be 'left', 'right' or 'auto', got {arm!r}")
         sim = Simulation(mesh, episode.arrays["object_pose_start"], episode.arrays["object_pose_end"])
-        self.sim, self._episode, self.arm = sim, episode, arm
-        self._q_warm = {a: self.sim.arm_qpos(a) for a in ARMS}
-        # let the object settle onto the table before the first observation
-        self.sim.step(50)
-        info = {"demo": episode.to_demo(mesh), "episode_id": episode.id, "arm": self.arm}
-        return self._obs(), info
+        self.sim, self._episode = sim, episode
 
-    def step(self, action):
-        if self.sim is None:
-            raise RuntimeError("call reset() before step()")
+    def _initialize_episode(self, episode: Episode, arm: str) -> None:
+        """The robot at home, IK warm starts from it, and the object settled onto the table."""
+        self.arm = arm
+        self._q_warm = {a: self.sim.arm_qpos(a) for a in ARMS}
+        self.sim.step(50)
+
+    def _check_action(self, action: Any) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action contains NaN or inf")
-        info: dict[str, Any] = {"ik_failure": False}
+        return a
+
+    def _apply_action(self, a: np.ndarray, info: dict[str, Any]) -> dict[str, float]:
+        """Set the arm and gripper targets from an action; returns the gripper command per arm."""
         if self.control_mode == "ee_pose":
             q = a[3:7]
             if np.linalg.norm(q) < 1e-6:
@@ -172,16 +202,15 @@ class PlaceEnv(gym.Env):
                 grip[arm] = float(a[7 * i + 6])
         for arm, g in grip.items():
             self.sim.set_gripper(arm, g)
-        self.sim.step()
-        self._steps += 1
-        self._record(grip.get(self.arm, 1.0))
-        obs = self._obs()
+        return grip
+
+    def _evaluate(self, grip_cmd: float) -> tuple[bool, bool, float]:
+        """(terminated: the object left the table, truncated: the step limit, reward: 1 while the
+        released object rests within 0.1·W of its target)."""
         terminated = self._object_off_table()
         truncated = self._steps >= self.max_episode_steps
-        reward = float(self._at_target() and grip.get(self.arm, 1.0) >= CLOSED_BELOW)
-        if terminated or truncated:
-            info["metrics"] = self.episode_metrics()
-        return obs, reward, terminated, truncated, info
+        reward = float(self._at_target() and grip_cmd >= CLOSED_BELOW)
+        return terminated, truncated, reward
 
     def render(self):
         if self.render_mode != "rgb_array" or self.sim is None:

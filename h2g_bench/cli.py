@@ -25,7 +25,7 @@ def _default_workers() -> int:
 
 
 def _revision(a: argparse.Namespace) -> int:
-    from h2g_bench.data.suites import GENERATOR_REVISION, REVISIONS
+    from h2g_bench.synth.suites import GENERATOR_REVISION, REVISIONS
 
     rev = GENERATOR_REVISION if a.data_revision is None else a.data_revision
     if rev not in REVISIONS:
@@ -35,7 +35,7 @@ def _revision(a: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------- data
 def cmd_data_generate(a: argparse.Namespace) -> int:
-    from h2g_bench.data.suites import SUITES, build_dataset, suite_root
+    from h2g_bench.synth.suites import SUITES, build_dataset, suite_root
 
     if a.suite not in SUITES:
         raise CLIError(f"unknown suite '{a.suite}'; known: {', '.join(SUITES)}")
@@ -50,7 +50,7 @@ def cmd_data_generate(a: argparse.Namespace) -> int:
 
 def _open_dataset(a: argparse.Namespace):
     from h2g_bench.data.io import Dataset
-    from h2g_bench.data.suites import ensure_suite
+    from h2g_bench.synth.suites import ensure_suite
 
     root = Path(a.dataset) if getattr(a, "dataset", None) else ensure_suite(a.suite, a.data_seed,
                                                                              workers=_default_workers(),
@@ -66,7 +66,7 @@ def _dataset_with(a: argparse.Namespace, episode_id: str):
 
 
 def cmd_data_stats(a: argparse.Namespace) -> int:
-    from h2g_bench.data.stats import dataset_stats, write_stats_png
+    from h2g_bench.synth.stats import dataset_stats, write_stats_png
 
     ds = _open_dataset(a)
     text, stats = dataset_stats(ds)
@@ -105,8 +105,8 @@ def cmd_data_show(a: argparse.Namespace) -> int:
 
 
 def cmd_data_import(a: argparse.Namespace) -> int:
-    from h2g_bench.data.importer import import_recordings
     from h2g_bench.data.schema import DatasetError
+    from h2g_bench.synth.importer import import_recordings
 
     try:
         out = import_recordings(a.source, a.out, name=a.name, validate_physics=not a.no_physics, progress=not a.quiet,
@@ -133,9 +133,9 @@ def cmd_methods(a: argparse.Namespace) -> int:
 
 
 def cmd_train(a: argparse.Namespace) -> int:
-    from h2g_bench.data.suites import ensure_suite
     from h2g_bench.learning.fit import fit_method, parse_overrides
     from h2g_bench.registry import get_method_class
+    from h2g_bench.synth.suites import ensure_suite
 
     cls = get_method_class(a.method)
     if not getattr(cls, "learned", False):
@@ -155,10 +155,10 @@ def cmd_train(a: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- run / leaderboard
 def cmd_run(a: argparse.Namespace) -> int:
     from h2g_bench.data.io import Dataset
-    from h2g_bench.data.suites import ensure_suite
     from h2g_bench.leaderboard import summary_table
     from h2g_bench.registry import get_method_class, make_method, stale_warning
     from h2g_bench.runner import RunExistsError, RunSpec, checkpoint_hash_of, run
+    from h2g_bench.synth.suites import ensure_suite
 
     get_method_class(a.method)  # fail fast on an unknown name, before generating data
     root = Path(a.dataset) if a.dataset else ensure_suite(a.suite, a.data_seed, workers=a.workers,
@@ -241,8 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     dsub = d.add_subparsers(dest="data_command", required=True)
     g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)",
                         description="Generate a suite's dataset into the cache (or --out); resumable. "
-                        "--data-revision picks a generator revision (a preset in h2g_bench.data.suites.REVISIONS, "
-                        "each described there and in the README's data section); the default is the revision "
+                        "--data-revision picks a generator revision (a preset in h2g_bench.synth.suites.REVISIONS, "
+                        "each described there and in docs/data.md); the default is the revision "
                         "the shipped checkpoints and committed results were made on (GENERATOR_REVISION). "
                         "Every revision keeps its own cache folder and rebuilds byte for byte.")
     suite_args(g, dataset=False)
@@ -263,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite_args(sh)
     sh.set_defaults(func=cmd_data_show)
     im = dsub.add_parser("import", help="import real paired recordings into a dataset folder",
-                         description="Folder layout: see h2g_bench/data/importer.py (objects/<id>/mesh.obj + "
+                         description="Folder layout: see h2g_bench/synth/importer.py (objects/<id>/mesh.obj + "
                                      "object.json; episodes/<id>/meta.json, hand.npz, object.npz, umi.npz, "
                                      "camera.json[, tracks.npz]).")
     im.add_argument("source", help="the recordings folder")
@@ -330,11 +330,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from h2g_bench.data.meshes import MeshError
     from h2g_bench.data.schema import DatasetError
     from h2g_bench.process_pool import WorkerStartupError
     from h2g_bench.registry import UnknownMethodError
     from h2g_bench.run_files import RunLockedError
-    from h2g_bench.sim.assets import MeshError
 
     parser = build_parser()
     args = parser.parse_args(argv)

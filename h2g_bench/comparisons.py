@@ -82,6 +82,7 @@ import numpy as np
 import pandas as pd
 
 from h2g_bench.data.schema import VIEWPOINTS
+from h2g_bench.formats import tex
 from h2g_bench.metrics import Estimate
 
 ALPHA = 0.05
@@ -487,11 +488,6 @@ def compare(df: pd.DataFrame, suite: str, seed: int = 0, claims: Sequence[Claim]
     return out[COMPARISON_COLUMNS]
 
 
-def comparisons_csv_text(comp: pd.DataFrame) -> str:
-    """The comparison table as CSV text, with the leaderboard's stable float format."""
-    return comp.to_csv(index=False, float_format="%.6g", lineterminator="\n")
-
-
 # ----------------------------------------------------------------------------- rendering
 _BETTER = {"GOA": "lower", "TS": "higher", "TOPA": "lower"}
 
@@ -539,13 +535,9 @@ _HEAD = ["Table", "A", "B", "pairing", "n", "SR A (%)", "SR B (%)", "ΔSR [95%] 
          "p Holm", "SR verdict", "ΔGOA [95%] (°)", "ΔTS [95%]", "ΔTOPA [95%] (°)", "GOA / TS / TOPA verdicts"]
 
 
-def render_claims(comp: pd.DataFrame, suite: str, escape: Callable[[str], str] | None = None) -> tuple[str, str]:
-    """(Markdown, LaTeX) of the claims' verdicts. ``escape`` turns text into LaTeX; by default the
-    leaderboard's ``_tex``, imported here rather than at module level so that the leaderboard can
-    import this module."""
-    if escape is None:
-        from h2g_bench.leaderboard import _tex as escape
-    return _markdown(comp, suite), _latex(comp, suite, escape)
+def render_claims(comp: pd.DataFrame, suite: str) -> tuple[str, str]:
+    """(Markdown, LaTeX) of the claims' verdicts."""
+    return _markdown(comp, suite), _latex(comp, suite, tex)
 
 
 def _claim_summary(comp: pd.DataFrame) -> list[tuple[int, str, str, str]]:

@@ -347,3 +347,23 @@ def orientation_to_rotation(o: np.ndarray) -> np.ndarray:
         # Kabsch on the triplet relative to c; its centroid shift is irrelevant to the rotation.
         out[i] = kabsch(canon_rel, pts)[:3, :3]
     return out.reshape(*batch, 3, 3)
+
+
+def min_jerk(s: np.ndarray) -> np.ndarray:
+    """Minimum-jerk progress 10s³ − 15s⁴ + 6s⁵ of s ∈ [0, 1] (clipped): the timing of a human reach
+    (Flash & Hogan) that both the demonstrations and the robot's approach moves follow."""
+    s = np.clip(s, 0.0, 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def resample_poses(t_src: np.ndarray, poses: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
+    """Poses (N, 4, 4) stamped ``t_src`` (increasing) at the times ``t_dst``: linear position, SLERP
+    rotation, held at the ends."""
+    idx = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 1)
+    nxt = np.minimum(idx + 1, len(t_src) - 1)
+    span = np.where(nxt > idx, t_src[nxt] - t_src[idx], 1.0)
+    f = np.clip((t_dst - t_src[idx]) / span, 0, 1)
+    R = np.stack([slerp(poses[i, :3, :3], poses[j, :3, :3], s) for i, j, s in zip(idx, nxt, f)])
+    p = (1 - f)[:, None] * poses[idx, :3, 3] + f[:, None] * poses[nxt, :3, 3]
+    return make_pose(R, p)
+

@@ -32,6 +32,8 @@ import numpy as np
 import pandas as pd
 
 from h2g_bench.data.io import atomic_write_bytes, atomic_write_text, split_hash
+from h2g_bench.formats import csv_text
+from h2g_bench.formats import tex as _tex
 from h2g_bench.metrics import bootstrap_mean, wilson_interval
 from h2g_bench.scoring import EXECUTED_STATUSES
 
@@ -98,7 +100,7 @@ EXTRA_ROWS = {2: [("Oracle (paired UMI replay; upper bound)", Cell("oracle")),
                   ("Rule-based retargeting (Phantom-style)", Cell("retarget"))]}
 # The row fields each split is also broken down by (CSV rows with group "field=value"): the two
 # generalisation splits by what they vary, the test split by the demonstrated motion, because the
-# paper's claim is about complex spatial movement and the suite's motion mix is uneven (README, data).
+# paper's claim is about complex spatial movement and the suite's motion mix is uneven (docs/data.md).
 GROUP_FIELDS: dict[str, tuple[str, ...]] = {"test": ("motion",), "hand-scale": ("demonstrator",),
                                             "viewpoint": ("viewpoint",)}
 MOTION_ORDER = ("flip", "in_plane", "transfer")
@@ -362,34 +364,24 @@ def _write_footnotes(notes: list[str], md: io.StringIO, tex: io.StringIO) -> Non
     tex.write("\\end{table}\n")
 
 
-def _tex(s: str) -> str:
-    return (str(s).replace("\\", "\\textbackslash{}").replace("&", "\\&").replace("%", "\\%").replace("_", "\\_")
-            .replace("#", "\\#").replace("↓", "$\\downarrow$").replace("↑", "$\\uparrow$").replace("°", "$^\\circ$")
-            .replace("–", "--").replace("—", "---").replace("†", "$\\dagger$").replace("‡", "$\\ddagger$"))
-
-
-def _csv_text(agg: pd.DataFrame) -> str:
-    return agg.to_csv(index=False, float_format="%.6g", lineterminator="\n")
-
-
 def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = None, plots: bool = True) -> dict[str, Path]:
     out = Path(out)
     df = load_rows(runs)
     if df.empty:
         raise FileNotFoundError(f"no result rows (*.jsonl) under {runs}; run `h2g-bench run --method NAME` first")
-    from h2g_bench.comparisons import compare, comparisons_csv_text, render_claims
+    from h2g_bench.comparisons import compare, render_claims
 
     agg = aggregate(df)
     suites = sorted(agg["suite"].unique()) if suite is None else [suite]
     written: dict[str, Path] = {}
-    atomic_write_text(out / "leaderboard.csv", _csv_text(agg))
+    atomic_write_text(out / "leaderboard.csv", csv_text(agg))
     written["csv"] = out / "leaderboard.csv"
     comps = {s: compare(df, s, seed=TABLE_SEED) for s in suites}
-    atomic_write_text(out / "comparisons.csv", comparisons_csv_text(pd.concat(comps.values(), ignore_index=True)))
+    atomic_write_text(out / "comparisons.csv", csv_text(pd.concat(comps.values(), ignore_index=True)))
     written["comparisons"] = out / "comparisons.csv"
     for s in suites:
         md, tex = render_tables(agg, s)
-        claims_md, claims_tex = render_claims(comps[s], s, escape=_tex)
+        claims_md, claims_tex = render_claims(comps[s], s)
         md, tex = md + "\n" + claims_md, tex + "\n" + claims_tex
         suffix = "" if len(suites) == 1 else f"_{s}"
         atomic_write_text(out / f"tables{suffix}.md", md)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import os
 import signal
 import time
 import traceback
@@ -177,3 +178,14 @@ def _exitcode(w: _Worker) -> Any:
         with contextlib.suppress(ValueError):
             return f"{code}, {signal.Signals(-code).name}"
     return code
+
+
+def single_threaded() -> None:
+    """A worker process's initialiser: one thread for OpenMP and torch, because the processes are the
+    parallelism (n workers × n threads on n cores would oversubscribe them)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    with contextlib.suppress(Exception):
+        import torch
+
+        torch.set_num_threads(1)
+

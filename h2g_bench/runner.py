@@ -36,7 +36,6 @@ import copy
 import functools
 import json
 import math
-import os
 import platform
 import signal
 import time
@@ -49,7 +48,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from h2g_bench import __version__
-from h2g_bench.data.generator import derive_seed
 from h2g_bench.plan import PlanError
 from h2g_bench.run_files import (
     RunFileError,  # noqa: F401  (re-exported: callers catch it from here)
@@ -63,6 +61,7 @@ from h2g_bench.run_files import (
     stale_path,
 )
 from h2g_bench.scoring import EXECUTED_STATUSES, STATUSES  # noqa: F401  (STATUSES re-exported)
+from h2g_bench.seeding import DEFAULT_RUN_SEED, episode_seed, executor_seed  # noqa: F401  (re-exported)
 from h2g_bench.vcs import code_commit
 
 if TYPE_CHECKING:
@@ -76,23 +75,6 @@ METRIC_FIELDS = ("goa_deg", "goa_executed_deg", "success", "ts", "topa_deg", "po
                  "table_width", "ik_failures_plan", "object_dropped")
 KILL_GRACE_S = 20.0  # the parent kills a worker this long after an episode's --timeout
 EXECUTORS = ("local", "inline", "ray")
-
-DEFAULT_RUN_SEED = 0  # the seed of `h2g-bench run` without --seed, and of RunSpec
-
-
-def episode_seed(run_seed: int, episode_id: str) -> int:
-    """The seed a run gives one episode: its method's ``rng`` draws from it, and (mod 2³¹) the executor.
-
-    Derived from the episode id, not from its place in a queue, so rows do not depend on worker count
-    or order; the generator's physical validation can replay with the same one (validation_replay="as_run").
-    """
-    return derive_seed(run_seed, episode_id)
-
-
-def executor_seed(run_seed: int, episode_id: str) -> int:
-    """The simulator / IK seed of an episode in a run (MuJoCo and numpy's legacy seeding take 32 bits)."""
-    return episode_seed(run_seed, episode_id) % (2**31)
-
 
 class EpisodeTimeout(BaseException):
     """The episode's time is up. A BaseException, so a method's ``except Exception`` cannot swallow it."""
@@ -257,9 +239,9 @@ def run_episode(spec: RunSpec, episode_id: str, begin: Callable[[Any], None] | N
     ``begin`` (from the worker pool) is told when the time-limited part starts, with what the parent
     needs to write this episode's row itself should the worker die.
     """
+    from h2g_bench.data.meshes import MeshError
     from h2g_bench.data.schema import DatasetError
     from h2g_bench.registry import is_privileged
-    from h2g_bench.sim.assets import MeshError
     from h2g_bench.sim.executor import execute
 
     ds, method, env = _worker_state(spec)
@@ -346,15 +328,6 @@ def failure_row(spec: RunSpec, episode_id: str, status: str, error: str, *, chec
 def _pool_task(task: tuple[RunSpec, str], begin: Callable[[Any], None]) -> dict[str, Any]:
     spec, episode_id = task
     return run_episode(spec, episode_id, begin)
-
-
-def worker_init() -> None:
-    """One thread per worker process: workers are the parallelism (numpy/torch/OpenMP would oversubscribe)."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    with contextlib.suppress(Exception):
-        import torch
-
-        torch.set_num_threads(1)
 
 
 # ----------------------------------------------------------------------------- run files
@@ -459,12 +432,12 @@ def _rows(spec: RunSpec, todo: list[str], *, workers: int, executor: str,
         yield from run_on_ray(_pool_task, [(spec, e) for e in todo], workers,
                               on_failure=lambda task, status, msg: on_failure(task[1], status, msg, None))
     else:
-        from h2g_bench.process_pool import run_isolated
+        from h2g_bench.process_pool import run_isolated, single_threaded
 
         yield from run_isolated(_pool_task, [(spec, e) for e in todo], workers=max(1, workers),
                                 hard_limit_s=spec.timeout_s + KILL_GRACE_S if spec.timeout_s > 0 else math.inf,
                                 on_failure=lambda task, status, msg, info: on_failure(task[1], status, msg, info),
-                                initializer=worker_init)
+                                initializer=single_threaded)
 
 
 UPGRADED_FIELDS = (*TASK_FIELDS, "privileged", "settings")

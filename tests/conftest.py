@@ -17,7 +17,7 @@ os.environ.setdefault("H2G_BENCH_CACHE", str(TEST_CACHE))
 
 @pytest.fixture(scope="session")
 def smoke_root() -> Path:
-    from h2g_bench.data.suites import ensure_suite
+    from h2g_bench.synth.suites import ensure_suite
 
     return ensure_suite("smoke", workers=1, progress=False)
 

@@ -13,6 +13,7 @@ import pytest
 
 from h2g_bench import comparisons as C
 from h2g_bench.comparisons import Arm, Claim, Comparison
+from h2g_bench.formats import csv_text
 
 SUITE = "t"
 
@@ -333,8 +334,8 @@ def test_output_is_byte_identical_and_independent_of_row_order():
     first = C.compare(df, SUITE, claims=claims, n_boot=500)
     again = C.compare(df, SUITE, claims=claims, n_boot=500)
     shuffled = C.compare(df.sample(frac=1.0, random_state=3), SUITE, claims=claims, n_boot=500)
-    text = C.comparisons_csv_text(first)
-    assert text == C.comparisons_csv_text(again) == C.comparisons_csv_text(shuffled)
+    text = csv_text(first)
+    assert text == csv_text(again) == csv_text(shuffled)
     assert text.splitlines()[0] == ",".join(C.COMPARISON_COLUMNS)
     md = C.render_claims(first, SUITE)
     assert md == C.render_claims(again, SUITE) == C.render_claims(shuffled, SUITE)
@@ -344,10 +345,12 @@ def test_output_is_byte_identical_and_independent_of_row_order():
     assert not renamed[bounds].equals(first[bounds].iloc[:3])
 
 
-def test_render_uses_the_given_escape_and_shows_every_row():
-    comp = C.compare(_verdict_frame(), SUITE, claims=[_claim("worse", "better", "similar")], n_boot=200)
-    md, tex = C.render_claims(comp, SUITE, escape=lambda s: f"<{s}>")
-    assert "<worse>" in tex and "<reproduced>" in tex and "<contradicted>" in tex
+def test_render_escapes_latex_and_shows_every_row():
+    frame = _verdict_frame().replace({"method": {"worse": "worse_x"}})
+    comp = C.compare(frame, SUITE, claims=[_claim("worse_x", "better", "similar")], n_boot=200)
+    md, tex = C.render_claims(comp, SUITE)
+    assert "worse\\_x" in tex and "worse_x" not in tex.replace("worse\\_x", "")  # LaTeX-escaped
+    assert "reproduced" in tex and "contradicted" in tex
     table_rows = [line for line in md.splitlines() if line.startswith("| ") and "paired" in line]
     assert len(table_rows) == 3
     assert "| ref beats them | **contradicted** | 1 reproduced, 1 contradicted, 1 inconclusive |" in md

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from h2g_bench.cli import main
-from h2g_bench.data.importer import import_recordings, read_recording, write_recording
 from h2g_bench.data.io import Dataset
 from h2g_bench.data.schema import DatasetError
+from h2g_bench.synth.importer import import_recordings, read_recording, write_recording
 
 
 @pytest.fixture()

@@ -24,7 +24,7 @@ PACKAGES = ("h2g_bench", "h2g_bench.envs", "h2g_bench.methods")
 SAMPLES: dict[str, tuple] = {
     "h2g_bench._gl.RenderBackendError": ("No headless OpenGL backend found",),
     "h2g_bench.cli.CLIError": ("unknown suite 'x'; known: smoke, mini",),
-    "h2g_bench.data.generator.Rejected": ("pair similarity 0.512 below 0.6",),
+    "h2g_bench.synth.generator.Rejected": ("pair similarity 0.512 below 0.6",),
     "h2g_bench.data.schema.DatasetError": ("/data/episodes/a.npz", "hand_points", "expected shape (*, *, 3)"),
     "h2g_bench.plan.PlanError": ("poses contain 3 non-finite values",),
     "h2g_bench.process_pool.WorkerStartupError": ("workers died before their first task",),
@@ -35,7 +35,7 @@ SAMPLES: dict[str, tuple] = {
     "h2g_bench.run_files.RunLockedError": ("runs/smoke/oracle__test__seed0.jsonl is locked by pid 123",),
     "h2g_bench.runner.EpisodeTimeout": ("episode test-000-00 ran past --timeout 12 s",),
     "h2g_bench.runner.RunExistsError": ("runs/smoke/oracle__test__seed0.jsonl exists; pass --resume",),
-    "h2g_bench.sim.assets.MeshError": ("objects/a/mesh.obj: mesh file not found",),
+    "h2g_bench.data.meshes.MeshError": ("objects/a/mesh.obj: mesh file not found",),
 }
 
 
@@ -69,7 +69,7 @@ def _state(e: BaseException) -> tuple:
 
 def test_the_walk_finds_the_known_exception_types():
     # guards the walk itself: if it found nothing (a broken PACKAGES), every other test would pass vacuously
-    assert {"h2g_bench.data.schema.DatasetError", "h2g_bench.plan.PlanError", "h2g_bench.sim.assets.MeshError",
+    assert {"h2g_bench.data.schema.DatasetError", "h2g_bench.plan.PlanError", "h2g_bench.data.meshes.MeshError",
             "h2g_bench.runner.EpisodeTimeout"} <= set(CLASSES)
 
 

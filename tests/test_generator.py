@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from h2g_bench.data.generator import Demonstrator, GeneratorConfig, ObjectAsset, Rejected, derive_seed, generate_episode
 from h2g_bench.data.io import episode_to_arrays, npz_bytes
-from h2g_bench.data.objects import CATEGORY_SHARES, make_object
-from h2g_bench.data.observe import contact_map
 from h2g_bench.data.schema import validate_episode
-from h2g_bench.data.suites import SUITES, plan_units
 from h2g_bench.metrics import trajectory_similarity
+from h2g_bench.synth.generator import Demonstrator, GeneratorConfig, ObjectAsset, Rejected, derive_seed, generate_episode
+from h2g_bench.synth.objects import CATEGORY_SHARES, make_object
+from h2g_bench.synth.observe import contact_map
+from h2g_bench.synth.suites import SUITES, plan_units
 
 
 def _one_episode(seed):
@@ -105,8 +105,8 @@ def test_oracle_succeeds_on_every_evaluation_episode_of_smoke(smoke):
 def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, monkeypatch):
     """Evaluation splits have fixed sizes: a case still empty after the standard budget is recorded
     again (later attempt numbers) on the object already chosen; a training slot is simply left out."""
-    import h2g_bench.data.suites as suites
-    from h2g_bench.data.suites import EpisodeSlot, ObjectUnit, _run_unit
+    import h2g_bench.synth.suites as suites
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit, _run_unit
 
     template = _one_episode(3)
     cfg = GeneratorConfig(max_attempts_per_episode=2, eval_extra_attempts=3)
@@ -135,8 +135,8 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
 
 
 def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
-    from h2g_bench.data.generator import grasps_fitting_face
     from h2g_bench.grasping import table_feasible_grasps
+    from h2g_bench.synth.generator import grasps_fitting_face
 
     for seed in range(20):  # the first object with several resting faces and grasps
         fam, mesh = make_object("necessities", np.random.default_rng(seed))
@@ -170,8 +170,8 @@ def test_sdf_gradient_is_the_derivative_of_the_interpolated_distance():
 @pytest.mark.parametrize("grasp_type", ["pinch", "power", "tripod", "lateral"])
 def test_hand_fit_closed_form_jacobian_matches_central_differences(grasp_type):
     """Revision 3's hand fit: wrist terms in closed form, finger closures by one-finger FK."""
-    from h2g_bench.data.grasp_synthesis import hand_fit
-    from h2g_bench.data.hand import HandModel
+    from h2g_bench.synth.grasp_synthesis import hand_fit
+    from h2g_bench.synth.hand import HandModel
 
     obj = _toy_asset()
     fit = hand_fit(HandModel(0.18), obj.grasps[0], grasp_type, obj.sdf, np.random.default_rng(0))
@@ -188,8 +188,8 @@ def test_hand_fit_closed_form_jacobian_matches_central_differences(grasp_type):
 
 
 def test_both_hand_fit_jacobians_place_the_hand_on_the_grasp():
-    from h2g_bench.data.grasp_synthesis import fit_hand
-    from h2g_bench.data.hand import HandModel
+    from h2g_bench.synth.grasp_synthesis import fit_hand
+    from h2g_bench.synth.hand import HandModel
 
     obj = _toy_asset()
     hand = HandModel(0.18)
@@ -204,7 +204,7 @@ def test_both_hand_fit_jacobians_place_the_hand_on_the_grasp():
 
 
 def test_generator_revisions_are_presets_with_their_own_cache_folder():
-    from h2g_bench.data.suites import GENERATOR_REVISION, REVISIONS, ensure_suite, generator_config, suite_root
+    from h2g_bench.synth.suites import GENERATOR_REVISION, REVISIONS, ensure_suite, generator_config, suite_root
 
     assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
     assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
@@ -226,7 +226,7 @@ AS_RUN = GeneratorConfig(validation_replay="as_run")
 def test_slot_motions_follow_the_mix_and_exist_only_where_asked_for():
     from collections import Counter
 
-    from h2g_bench.data.suites import REVISIONS, slot_motion
+    from h2g_bench.synth.suites import REVISIONS, slot_motion
 
     units = plan_units(SUITES["mini"])
     assert all(slot_motion(u, i, REVISIONS[r]) is None for r in REVISIONS for u in units[:5]
@@ -244,8 +244,8 @@ def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, mon
     """With ``slot_motion_takes`` a failed flip take is taken again as a flip (the first 3 takes), not
     redrawn as any motion at once; the validation replays as a default oracle run will ("as_run")
     or with executor seed 0 (revisions 2 and 3)."""
-    import h2g_bench.data.suites as suites
-    from h2g_bench.data.suites import REVISIONS, EpisodeSlot, ObjectUnit, _run_unit, slot_motion
+    import h2g_bench.synth.suites as suites
+    from h2g_bench.synth.suites import REVISIONS, EpisodeSlot, ObjectUnit, _run_unit, slot_motion
 
     template = _one_episode(3)
     cfg = {"revision 3": REVISIONS[3], "as run": AS_RUN, "slot motion": SLOT_MOTION}[setting]
@@ -280,7 +280,7 @@ def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, mon
 
 
 def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():
-    from h2g_bench.data.generator import flip_face, grasps_fitting_face
+    from h2g_bench.synth.generator import flip_face, grasps_fitting_face
 
     fam, mesh = make_object("toys", np.random.default_rng(0))
     obj = ObjectAsset.build("obj", "toys", fam, mesh, 0)
@@ -313,9 +313,9 @@ def test_a_placement_pairs_the_hand_and_the_umi_only_within_the_imitation_bound(
     """place_demonstration_grasp is the planner's placement step; the funnel benchmark reads its reasons."""
     import dataclasses
 
-    from h2g_bench.data.generator import place_demonstration_grasp
-    from h2g_bench.data.hand import HandModel
-    from h2g_bench.data.suites import REVISIONS
+    from h2g_bench.synth.generator import place_demonstration_grasp
+    from h2g_bench.synth.hand import HandModel
+    from h2g_bench.synth.suites import REVISIONS
 
     obj = _toy_asset()
     hand = HandModel(0.18)

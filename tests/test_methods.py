@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from h2g_bench.data.hand import HandModel, open_pose
 from h2g_bench.geometry import is_rotation
 from h2g_bench.methods.retarget import MANO_TO_OPENPOSE, retarget_frame
 from h2g_bench.registry import make_method
+from h2g_bench.synth.hand import HandModel, open_pose
 
 
 def test_retarget_frame_closes_along_thumb_to_index_and_sits_between_them():

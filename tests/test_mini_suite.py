@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from h2g_bench.data.io import Dataset
-from h2g_bench.data.suites import suite_root
+from h2g_bench.synth.suites import suite_root
 
 
 def _mini_root() -> Path:
@@ -109,7 +109,7 @@ def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
                                                (3, {"train-0018", "val-0005"})])  # train-0018: 2 flips
 def test_listed_revisions_still_rebuild_byte_for_byte(tmp_path, revision, objects):
     """Listed revisions stay reproducible after later generator changes (two cheap units rebuilt)."""
-    from h2g_bench.data.suites import REVISIONS, SUITES, plan_units, run_units
+    from h2g_bench.synth.suites import REVISIONS, SUITES, plan_units, run_units
 
     root = Path.home() / ".cache" / "h2g-bench" / "datasets" / suite_root("mini", revision=revision).name
     if not (root / "dataset.json").exists():

@@ -191,7 +191,7 @@ def test_ray_executor_gives_the_rows_of_the_local_pool(smoke, tmp_path):
 def test_default_physical_validation_replays_what_a_default_oracle_run_does(smoke, tmp_path):
     """oracle_replay's default (as_run) replays as the runner executes, so the validation of
     validation_replay="as_run" checks exactly what `h2g-bench run --method oracle` will execute, to the bit."""
-    from h2g_bench.data.suites import oracle_replay
+    from h2g_bench.synth.suites import oracle_replay
 
     eps = smoke.episode_ids("test")[:3]
     _, rows = run(_spec(smoke, "oracle"), episodes=eps, out=tmp_path, workers=1, progress=False)

@@ -7,8 +7,9 @@ import pytest
 import trimesh
 
 import h2g_bench  # noqa: F401  (registers the envs)
+from h2g_bench.data.meshes import MeshError, load_mesh
 from h2g_bench.geometry import geodesic_angle, interpolate_pose, make_pose, pose_to_pos_quat, rot_z
-from h2g_bench.sim.assets import MeshError, convex_decomposition, load_mesh
+from h2g_bench.sim.assets import convex_decomposition
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS, RobotNames
 from h2g_bench.sim.scene_constants import FRICTION, TABLE_TOP_Z

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from h2g_bench.geometry import axis_angle_to_matrix, geodesic_angle, is_rotation, make_pose, transform_points
-from h2g_bench.learning.samples import manipulation_window
+from h2g_bench.manipulation import manipulation_window
 from h2g_bench.methods.common.tracking import track_object_poses
 from h2g_bench.methods.flowaction3d import refine_with_flow, so3_exp
 from h2g_bench.methods.mimicfunc import function_frame

@@ -69,7 +69,7 @@ def main() -> int:
     a = ap.parse_args()
 
     from h2g_bench.data.io import Dataset
-    from h2g_bench.data.suites import GENERATOR_REVISION, ensure_suite
+    from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite
 
     rev = GENERATOR_REVISION if a.revision is None else a.revision
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]

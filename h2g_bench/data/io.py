@@ -276,7 +276,7 @@ class Dataset:
         return resolve_inside(self.root, f"objects/{object_id}/mesh.obj", path=objects, field="object_id")
 
     def mesh(self, object_id: str):
-        from h2g_bench.sim.assets import load_mesh
+        from h2g_bench.data.meshes import load_mesh
 
         return load_mesh(self.mesh_path(object_id))
 

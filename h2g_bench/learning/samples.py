@@ -25,18 +25,9 @@ import numpy as np
 
 from h2g_bench.data.schema import Demo, Episode
 from h2g_bench.geometry import make_pose, rot_z, slerp, transform_points
+from h2g_bench.manipulation import manipulation_window
 
 SCALE = 10.0  # metres → decimetres: keypoint codes and point clouds of order 1
-
-
-def manipulation_window(demo: Demo | Episode) -> tuple[int, int]:
-    """(first, last) hand frame of the manipulation; detected from contact when not annotated."""
-    a = demo.attrs
-    if "hand_grasp_index" in a and "hand_release_index" in a:
-        return int(a["hand_grasp_index"]), int(a["hand_release_index"])
-    from h2g_bench.methods.common.position import detect_grasp_window
-
-    return detect_grasp_window(demo.hand_points, demo.object_points, demo.object_pose_start, demo.object_pose_end)
 
 
 def resample_poses(P: np.ndarray, s_src: np.ndarray, s_dst: np.ndarray) -> np.ndarray:

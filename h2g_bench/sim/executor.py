@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from h2g_bench.geometry import FLIP_Z, interpolate_pose, make_pose, pose_to_pos_quat, slerp
+from h2g_bench.geometry import FLIP_Z, interpolate_pose, make_pose, min_jerk, pose_to_pos_quat, resample_poses
 from h2g_bench.plan import GripperPlan
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS
@@ -47,8 +47,8 @@ def _offset(T: np.ndarray, dz: float) -> np.ndarray:
 
 
 def _min_jerk(n: int) -> np.ndarray:
-    s = np.linspace(0, 1, n + 1)[1:]
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
+    """The n control-step progress values of a minimum-jerk move (its start excluded)."""
+    return min_jerk(np.linspace(0, 1, n + 1)[1:])
 
 
 def resample_plan(plan: GripperPlan, dt: float = CONTROL_DT) -> tuple[np.ndarray, np.ndarray]:
@@ -57,14 +57,8 @@ def resample_plan(plan: GripperPlan, dt: float = CONTROL_DT) -> tuple[np.ndarray
     grid = np.arange(0.0, t[-1] + 1e-9, dt)
     if len(grid) == 0 or grid[-1] < t[-1] - 1e-9:
         grid = np.append(grid, t[-1])
-    idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
-    nxt = np.minimum(idx + 1, len(t) - 1)
-    span = np.where(nxt > idx, t[nxt] - t[idx], 1.0)
-    f = np.clip((grid - t[idx]) / span, 0.0, 1.0)
-    P = plan.poses
-    pos = (1 - f)[:, None] * P[idx, :3, 3] + f[:, None] * P[nxt, :3, 3]
-    R = np.stack([slerp(P[i, :3, :3], P[j, :3, :3], s) for i, j, s in zip(idx, nxt, f)])
-    return make_pose(R, pos), plan.closed[idx]
+    idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)  # the flag in force at each step
+    return resample_poses(t, plan.poses, grid), plan.closed[idx]
 
 
 def flipped(plan: GripperPlan) -> GripperPlan:

@@ -12,8 +12,9 @@ import numpy as np
 import trimesh
 from dm_control import mjcf
 
+from h2g_bench.data.meshes import obj_bytes
 from h2g_bench.geometry import matrix_to_quat
-from h2g_bench.sim.assets import convex_decomposition, obj_bytes
+from h2g_bench.sim.assets import convex_decomposition
 from h2g_bench.sim.cameras import CAMERAS
 from h2g_bench.sim.robot import add_robot
 from h2g_bench.sim.scene_constants import (

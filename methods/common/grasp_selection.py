@@ -8,7 +8,7 @@ import numpy as np
 
 from h2g_bench.geometry import transform_points
 from h2g_bench.grasping import Grasp, sample_antipodal, table_feasible_grasps
-from h2g_bench.learning.samples import manipulation_window
+from h2g_bench.manipulation import manipulation_window
 from h2g_bench.plan import PlanError
 from h2g_bench.sdf import GridSDF
 

@@ -7,7 +7,6 @@ implementation each:
   than a threshold to the object, appendix Eq. for d^h) and its centroid per frame. The contact set
   is found where the object pose is known (the grasp frame, object at its start pose) and then
   followed through the sequence by vertex index, as MANO-style hand meshes keep their vertex ids.
-- :func:`detect_grasp_window` — first / last frame of hand–object contact.
 - :func:`optimize_grasp_position` — Eq. 3: Δt* = argmin L_contact + λ_Δ·‖Δt‖²/3 + λ_pen·L_pen.
 - :func:`smooth_trajectory` — Eq. 4: fixed endpoints, λ_smooth·Σ‖x_{i−1} − 2x_i + x_{i+1}‖² +
   λ_ref·Σ min_s ‖x_i − C_ref(s)‖², by alternating closest-point and banded least-squares steps.
@@ -36,11 +35,11 @@ from h2g_bench.geometry import (
 )
 from h2g_bench.grasping import gripper_points
 from h2g_bench.grippers import G1, ParallelGripper
+from h2g_bench.manipulation import CONTACT_THRESHOLD
 from h2g_bench.plan import GripperPlan
 from h2g_bench.sdf import GridSDF
 from h2g_bench.sim.kinematics import POS_TOL, ROT_TOL, arm_kinematics
 
-CONTACT_THRESHOLD = 0.01  # m, hand point → object distance that counts as contact
 CONTACT_MAP_TAU = 0.5  # valid contact points V = {p^o_j | m_j > τ}
 
 
@@ -55,24 +54,6 @@ def contact_vertices(hand_points: np.ndarray, object_points_world: np.ndarray,
 def contact_centres(hand_points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """Centroid of the given hand vertices in every frame (N, 3)."""
     return np.asarray(hand_points, dtype=float)[:, vertices].mean(axis=1)
-
-
-def detect_grasp_window(hand_points: np.ndarray, object_points: np.ndarray, pose_start: np.ndarray,
-                        pose_end: np.ndarray, threshold: float = CONTACT_THRESHOLD, min_points: int = 8) -> tuple[int, int]:
-    """(grasp frame, release frame): first contact with the object at its start pose and last contact
-    with it at its target pose. Falls back to the frames of closest approach."""
-    P = np.asarray(hand_points, dtype=float)
-    start = cKDTree(transform_points(pose_start, object_points))
-    end = cKDTree(transform_points(pose_end, object_points))
-    n_start = np.array([(start.query(p)[0] < threshold).sum() for p in P])
-    n_end = np.array([(end.query(p)[0] < threshold).sum() for p in P])
-    g = np.flatnonzero(n_start >= min_points)
-    r = np.flatnonzero(n_end >= min_points)
-    gi = int(g[0]) if len(g) else int(np.argmax(n_start))
-    ri = int(r[-1]) if len(r) else int(np.argmax(n_end))
-    if ri <= gi:
-        ri = min(len(P) - 1, gi + 1)
-    return gi, ri
 
 
 # ----------------------------------------------------------------------------- Eq. 3

@@ -32,19 +32,18 @@ from h2g_bench.geometry import (
     canonical_grasp,
     geodesic_angle,
     invert_pose,
-    kabsch,
     make_pose,
     matrix_to_axis_angle,
     slerp,
     transform_points,
 )
 from h2g_bench.grasping import Grasp, sample_antipodal, table_feasible_grasps
+from h2g_bench.manipulation import detect_grasp_window, induced_object_poses
 from h2g_bench.methods.common.hand import palm_normal
 from h2g_bench.methods.common.position import (
     CONTACT_MAP_TAU,
     contact_centres,
     contact_vertices,
-    detect_grasp_window,
     finalize_plan,
     optimize_grasp_position,
     smooth_trajectory,
@@ -63,17 +62,6 @@ class ComputedConfig(MethodConfig):
     lam_track_ori: float = 0.5
     lam_smooth_ori: float = 5.0
     max_refine_iters: int = 60
-
-
-def induced_object_poses(hand_points: np.ndarray, pose_start: np.ndarray, grasp: int, release: int,
-                         region: np.ndarray) -> np.ndarray:
-    """O_t for t in [grasp, release] by Kabsch of the hand points in ``region``."""
-    ref = hand_points[grasp, region]
-    out = []
-    for t in range(grasp, release + 1):
-        M = kabsch(ref, hand_points[t, region])
-        out.append(M @ pose_start)
-    return np.stack(out)
 
 
 def score_grasps(grasps: list[Grasp], T_world_obj: np.ndarray, obj_points: np.ndarray, cmap: np.ndarray,

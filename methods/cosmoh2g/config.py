@@ -7,7 +7,7 @@ the transformer depth are not given in the paper; we use the reference's recomme
 
 ``cpu`` keeps every mechanism and shrinks widths, point counts and steps so that both stages
 train on the ``mini`` suite's train split in about a quarter of an hour on 2 cores (measured
-numbers in the README). Learning rate 3e-4 instead of 1e-4 because the step budget is 6× smaller.
+numbers in docs/methods.md). Learning rate 3e-4 instead of 1e-4 because the step budget is 6× smaller.
 
 Ablation switches (leaderboard Tables 4–6) are fields, so every variant trains and runs from the same
 code: ``use_contact_map``, ``use_end_action``, ``representation`` and ``stage2``

@@ -5,10 +5,10 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
 1. Start: a stable resting pose of the object (trimesh) at a random yaw and table position.
 2. Grasp: an antipodal, collision-free grasp reachable by one R1 Lite arm, approaching from above
    or from the side; the demonstrator's hand is placed on the same contact region by optimisation
-   (:mod:`h2g_bench.data.grasp_synthesis`), and the UMI grasp is then moved onto the hand's contact
+   (:mod:`h2g_bench.synth.grasp_synthesis`), and the UMI grasp is then moved onto the hand's contact
    centre — the operator imitates the hand's contact area and grasp orientation.
 3. Motion: in-plane rotation, vertical flip (another resting pose) or a plain transfer; lift,
-   carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.data.motion`). The
+   carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.synth.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
    within the robot's reach, only motions whose gripper poses the robot can follow are kept.
    Each take draws its motion, so the kept mix drifts from ``motion_mix`` to the motions that
@@ -17,7 +17,7 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
    that vanish where the object rests (the paper keeps pairs whose start and end object poses agree).
 5. Pair filter: trajectory similarity of UMI TCP vs hand contact centre ≥ 0.9 (metric of
    :mod:`h2g_bench.metrics`).
-6. Observations (:mod:`h2g_bench.data.observe`): estimator-noised hand, 2-D object tracks, contact
+6. Observations (:mod:`h2g_bench.synth.observe`): estimator-noised hand, 2-D object tracks, contact
    maps from the observed hand.
 7. Physical validation: the paired UMI trajectory is replayed on the simulated robot (the oracle);
    optionally exactly as a default run will replay it (``validation_replay``; no revision uses it yet).
@@ -28,25 +28,12 @@ not depend on the number of worker processes.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import trimesh
 
-from h2g_bench.data.grasp_synthesis import JACOBIANS, HandGrasp, choose_grasp_type, fit_hand
-from h2g_bench.data.hand import HandModel, HandPose, open_pose
-from h2g_bench.data.motion import FPS, deviate_poses, min_jerk, object_path, resample_poses, time_warp
-from h2g_bench.data.observe import (
-    MIN_ADULT_SCALE,
-    EstimatorNoise,
-    contact_map,
-    hand_contact_centre,
-    observe_hand,
-    occlusion_fraction,
-    track_points,
-)
 from h2g_bench.data.schema import Episode
 from h2g_bench.geometry import (
     axis_angle_to_matrix,
@@ -54,7 +41,9 @@ from h2g_bench.geometry import (
     interpolate_pose,
     invert_pose,
     make_pose,
+    min_jerk,
     normalize,
+    resample_poses,
     rot_z,
     transform_points,
 )
@@ -69,15 +58,23 @@ from h2g_bench.grasping import (
 from h2g_bench.grippers import UMI
 from h2g_bench.metrics import trajectory_similarity
 from h2g_bench.sdf import GridSDF
+from h2g_bench.seeding import derive_seed
 from h2g_bench.sim.cameras import CAMERAS
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS
 from h2g_bench.sim.scene_constants import TABLE_TOP_Z
-
-
-def derive_seed(*parts: Any) -> int:
-    h = hashlib.sha256(":".join(str(p) for p in parts).encode()).digest()
-    return int.from_bytes(h[:8], "little") & ((1 << 63) - 1)
+from h2g_bench.synth.grasp_synthesis import JACOBIANS, HandGrasp, choose_grasp_type, fit_hand
+from h2g_bench.synth.hand import HandModel, HandPose, open_pose
+from h2g_bench.synth.motion import FPS, deviate_poses, object_path, time_warp
+from h2g_bench.synth.observe import (
+    MIN_ADULT_SCALE,
+    EstimatorNoise,
+    contact_map,
+    hand_contact_centre,
+    observe_hand,
+    occlusion_fraction,
+    track_points,
+)
 
 
 @dataclass(frozen=True)
@@ -312,7 +309,7 @@ class Placement:
     """The demonstrator's hand on one start grasp and the UMI grasp that imitates it.
 
     ``failure`` is "" when both can be paired, else why not: "hand fit: …" (no hand pose holds the
-    grasp's contacts; the reason of :func:`~h2g_bench.data.grasp_synthesis.fit_hand`), "no contact" or
+    grasp's contacts; the reason of :func:`~h2g_bench.synth.grasp_synthesis.fit_hand`), "no contact" or
     "centre offset" (the UMI's centre stays further than ``max_centre_offset`` from the hand's contact
     centre).
     """

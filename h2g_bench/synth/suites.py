@@ -33,7 +33,18 @@ from typing import Any
 
 import numpy as np
 
-from h2g_bench.data.generator import (
+from h2g_bench.cache import cache_dir
+from h2g_bench.data.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    dataset_hash,
+    save_episode,
+    write_manifest,
+)
+from h2g_bench.data.meshes import load_mesh, obj_bytes
+from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
+from h2g_bench.process_pool import single_threaded
+from h2g_bench.synth.generator import (
     Demonstrator,
     GeneratorConfig,
     ObjectAsset,
@@ -42,16 +53,7 @@ from h2g_bench.data.generator import (
     draw_motion,
     generate_episode,
 )
-from h2g_bench.data.io import (
-    atomic_write_bytes,
-    atomic_write_json,
-    dataset_hash,
-    save_episode,
-    write_manifest,
-)
-from h2g_bench.data.objects import CATEGORY_SHARES, category_counts, make_object
-from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
-from h2g_bench.sim.assets import cache_dir, load_mesh, obj_bytes
+from h2g_bench.synth.objects import CATEGORY_SHARES, category_counts, make_object
 
 # A generator revision is a named GeneratorConfig preset. A dataset records the revision it was built
 # with (cache folder name, dataset.json), so a cache of one revision is never taken for another, and
@@ -200,7 +202,7 @@ def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
     """
     from h2g_bench.envs.place import PlaceEnv
     from h2g_bench.plan import umi_plan
-    from h2g_bench.runner import DEFAULT_RUN_SEED, executor_seed
+    from h2g_bench.seeding import DEFAULT_RUN_SEED, executor_seed
     from h2g_bench.sim.executor import execute
 
     plan, seed = umi_plan(ep), 0
@@ -333,7 +335,7 @@ def run_units(units: list[ObjectUnit], root: str | Path, cfg: GeneratorConfig, w
 
     if workers <= 1:
         return collect(map(_run_unit, args))
-    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+    with mp.get_context("spawn").Pool(workers, initializer=single_threaded) as pool:
         return collect(pool.imap_unordered(_run_unit, args))
 
 
@@ -384,16 +386,6 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
     }
     atomic_write_json(root / "dataset.json", meta)
     return root
-
-
-def _worker_init() -> None:
-    os.environ["OMP_NUM_THREADS"] = "1"
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except Exception:
-        pass
 
 
 def suite_root(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_REVISION) -> Path:

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from h2g_bench.data.hand import FINGER_JOINTS, FINGER_ORDER, GRASP_TYPES, HandModel, HandPose, close_toward, open_pose
 from h2g_bench.geometry import make_pose, normalize, transform_points
 from h2g_bench.grasping import Grasp
 from h2g_bench.sdf import GridSDF
+from h2g_bench.synth.hand import FINGER_JOINTS, FINGER_ORDER, GRASP_TYPES, HandModel, HandPose, close_toward, open_pose
 
 CONTACT_TOL = 0.0015  # m: a finger point this close to the surface counts as touching
 MAX_PENETRATION = 0.006  # m: finger-pad soft tissue compresses a few mm under grip force
@@ -101,7 +101,7 @@ def _centre_contact(hand: HandModel, pose: HandPose, T: np.ndarray, grasp: Grasp
     Demonstrators aim the grasp at a region; the contact patch of a finger lies behind its tip, so
     without this the patch centroid sits ~1 cm off the intended centre.
     """
-    from h2g_bench.data.observe import hand_contact_centre
+    from h2g_bench.synth.observe import hand_contact_centre
 
     y, z = grasp.T_obj_tcp[:3, 1], grasp.T_obj_tcp[:3, 2]
     centre = grasp.T_obj_tcp[:3, 3]

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from h2g_bench.data.motion import smooth_noise
 from h2g_bench.geometry import transform_points
 from h2g_bench.sim.cameras import project
+from h2g_bench.synth.motion import smooth_noise
 
 CONTACT_DMAX = 0.02  # m: the contact map's maximum interaction radius (appendix: "typical finger range")
 CONTACT_THRESHOLD = 0.005  # m: hand points closer than this to the object form the contact region (appendix d^h)

@@ -9,14 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from h2g_bench.geometry import axis_angle_to_matrix, make_pose, slerp
+from h2g_bench.geometry import axis_angle_to_matrix, make_pose, min_jerk, slerp
 
 FPS = 10.0  # frames per second of the stored hand / gripper sequences
-
-
-def min_jerk(s: np.ndarray) -> np.ndarray:
-    s = np.clip(s, 0.0, 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
 def object_path(T_start: np.ndarray, T_end: np.ndarray, rng: np.random.Generator, *, lift: float,
@@ -90,13 +85,3 @@ def deviate_poses(poses: np.ndarray, rng: np.random.Generator, sigma_pos: float,
         out[i, :3, :3] = axis_angle_to_matrix(dr[i]) @ poses[i, :3, :3]
         out[i, :3, 3] = poses[i, :3, 3] + dp[i]
     return out
-
-
-def resample_poses(t_src: np.ndarray, poses: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
-    idx = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 1)
-    nxt = np.minimum(idx + 1, len(t_src) - 1)
-    span = np.where(nxt > idx, t_src[nxt] - t_src[idx], 1.0)
-    f = np.clip((t_dst - t_src[idx]) / span, 0, 1)
-    R = np.stack([slerp(poses[i, :3, :3], poses[j, :3, :3], s) for i, j, s in zip(idx, nxt, f)])
-    p = (1 - f)[:, None] * poses[idx, :3, 3] + f[:, None] * poses[nxt, :3, 3]
-    return make_pose(R, p)

@@ -23,7 +23,7 @@ centre, wrist frames from the keypoints, grasp / release frames (hand: contact w
 UMI: the gripper's closing and opening) where ``meta.json`` does not give them, the pair similarity
 (the paper's TS between the UMI path and the hand contact centre), and — when ``tracks.npz`` is
 absent — 2-D tracks from the object poses through the suite's tracker model (documented in
-:mod:`h2g_bench.data.observe`). A real recording has no noise-free hand, so ``truth/hand_keypoints``
+:mod:`h2g_bench.synth.observe`). A real recording has no noise-free hand, so ``truth/hand_keypoints``
 is the estimate itself, and ``truth/object_poses`` is ``object.npz:poses`` when given, else the
 object motion induced by the hand (Kabsch of the contact region, the paper's Computed prior).
 Every episode is then replayed by the oracle on the simulated robot: failures are kept but flagged,
@@ -151,7 +151,7 @@ def _umi_window(width: np.ndarray) -> tuple[int, int]:
 def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, Any]:
     if object_id in cache:
         return cache[object_id]
-    from h2g_bench.sim.assets import MeshError, load_mesh
+    from h2g_bench.data.meshes import MeshError, load_mesh
 
     folder = resolve_inside(src / "objects", object_id, path=src / "objects", field="object_id")
     meshes = [p for p in sorted(folder.glob("mesh.*")) if p.suffix.lower() in MESH_SUFFIXES] if folder.exists() else []
@@ -165,7 +165,8 @@ def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, 
     meta = _json(meta_path)
     if meta.get("category") not in CATEGORIES:
         raise DatasetError(meta_path, "category", f"{meta.get('category')!r} not in {CATEGORIES}")
-    from h2g_bench.data.generator import derive_seed, sample_surface
+    from h2g_bench.seeding import derive_seed
+    from h2g_bench.synth.generator import sample_surface
 
     pts, normals = sample_surface(mesh, N_OBJECT_POINTS, np.random.default_rng(derive_seed("import", object_id)))
     cache[object_id] = {"mesh": mesh, "mesh_path": meshes[0], "category": meta["category"],
@@ -175,11 +176,10 @@ def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, 
 
 def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | None = None) -> Episode:
     """One recorded episode → an :class:`Episode` (validated against the schema)."""
-    from h2g_bench.data.generator import derive_seed
-    from h2g_bench.data.observe import contact_map, hand_contact_centre, track_points
-    from h2g_bench.methods.common.position import detect_grasp_window
-    from h2g_bench.methods.computed import induced_object_poses
+    from h2g_bench.manipulation import detect_grasp_window, induced_object_poses
     from h2g_bench.metrics import trajectory_similarity
+    from h2g_bench.seeding import derive_seed
+    from h2g_bench.synth.observe import contact_map, hand_contact_centre, track_points
 
     src = Path(src)
     check_id(episode_id, what="episode folder name", path=src / "episodes", field=None)
@@ -312,8 +312,8 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
     """Import every episode under ``src/episodes`` into a new dataset folder ``out``."""
     from tqdm import tqdm
 
-    from h2g_bench.data.suites import oracle_replay
-    from h2g_bench.sim.assets import obj_bytes
+    from h2g_bench.data.meshes import obj_bytes
+    from h2g_bench.synth.suites import oracle_replay
 
     src, out = Path(src), Path(out)
     ep_root = src / "episodes"

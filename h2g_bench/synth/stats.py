@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from h2g_bench.data.io import Dataset, atomic_write_bytes
-from h2g_bench.data.objects import CATEGORY_SHARES
+from h2g_bench.synth.objects import CATEGORY_SHARES
 
 
 def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
@@ -56,7 +56,7 @@ def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
 
 def _planned(ds: Dataset) -> dict[str, int]:
     """Planned cases per split for a generated suite (empty for imported data)."""
-    from h2g_bench.data.suites import SUITES, plan_units
+    from h2g_bench.synth.suites import SUITES, plan_units
 
     suite, seed = ds.meta.get("suite"), (ds.meta.get("generator") or {}).get("seed")
     if suite not in SUITES or seed is None:
