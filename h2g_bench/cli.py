@@ -223,20 +223,18 @@ def cmd_render(a: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="h2g-bench", description="Hand-to-gripper transfer benchmark (CosmoH2G) on a "
-                                "simulated Galaxea R1 Lite.")
-    p.add_argument("--version", action="version", version=f"h2g-bench {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+def _suite_args(q: argparse.ArgumentParser, dataset: bool = True) -> None:
+    """The options every command that reads a suite shares."""
+    q.add_argument("--suite", default="mini", help="mini (default), full or smoke")
+    q.add_argument("--data-seed", dest="data_seed", type=int, default=0, help="generator seed of the suite")
+    q.add_argument("--data-revision", dest="data_revision", type=int, default=None,
+                   help="generator revision of the suite (default: the current one; see `data generate --help`)")
+    if dataset:
+        q.add_argument("--dataset", help="a dataset folder instead of the suite's cached one")
 
-    def suite_args(q, dataset: bool = True):
-        q.add_argument("--suite", default="mini", help="mini (default), full or smoke")
-        q.add_argument("--data-seed", dest="data_seed", type=int, default=0, help="generator seed of the suite")
-        q.add_argument("--data-revision", dest="data_revision", type=int, default=None,
-                       help="generator revision of the suite (default: the current one; see `data generate --help`)")
-        if dataset:
-            q.add_argument("--dataset", help="a dataset folder instead of the suite's cached one")
 
+def _add_data_parsers(sub) -> None:
+    """`h2g-bench data generate|stats|validate|show|import`."""
     d = sub.add_parser("data", help="generate, inspect and validate datasets")
     dsub = d.add_subparsers(dest="data_command", required=True)
     g = dsub.add_parser("generate", help="generate a suite's dataset (cached; resumable)",
@@ -245,22 +243,22 @@ def build_parser() -> argparse.ArgumentParser:
                         "each described there and in docs/data.md); the default is the revision "
                         "the shipped checkpoints and committed results were made on (GENERATOR_REVISION). "
                         "Every revision keeps its own cache folder and rebuilds byte for byte.")
-    suite_args(g, dataset=False)
+    _suite_args(g, dataset=False)
     g.add_argument("--workers", type=int, default=0, help="processes (default: min(2, cores))")
     g.add_argument("--out", help="output folder (default: the cache)")
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(func=cmd_data_generate)
     s = dsub.add_parser("stats", help="counts, category mix, similarity and rotation-range histograms")
-    suite_args(s)
+    _suite_args(s)
     s.add_argument("--png", help="write the histograms (paper Fig. 2 style) to this PNG")
     s.add_argument("--json", help="write the statistics as JSON")
     s.set_defaults(func=cmd_data_stats)
     v = dsub.add_parser("validate", help="check every file against the schema and the hashes")
-    suite_args(v)
+    _suite_args(v)
     v.set_defaults(func=cmd_data_validate)
     sh = dsub.add_parser("show", help="print one episode's metadata and array shapes")
     sh.add_argument("episode")
-    suite_args(sh)
+    _suite_args(sh)
     sh.set_defaults(func=cmd_data_show)
     im = dsub.add_parser("import", help="import real paired recordings into a dataset folder",
                          description="Folder layout: see h2g_bench/synth/importer.py (objects/<id>/mesh.obj + "
@@ -274,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--quiet", action="store_true")
     im.set_defaults(func=cmd_data_import)
 
+
+def _add_methods_and_train_parsers(sub) -> None:
+    """`h2g-bench methods` and `h2g-bench train`."""
     m = sub.add_parser("methods", help="list installed transfer methods (built-in and plug-ins)")
     m.set_defaults(func=cmd_methods)
 
@@ -286,12 +287,15 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-resume", action="store_true", help="start over instead of resuming from <out>/train_state")
     t.add_argument("--stage1-from", help="CosmoH2G ablations that change Stage II only: reuse this checkpoint's Stage I")
     t.add_argument("--quiet", action="store_true")
-    suite_args(t)
+    _suite_args(t)
     t.set_defaults(func=cmd_train)
 
+
+def _add_run_and_result_parsers(sub) -> None:
+    """`h2g-bench run`, `leaderboard` and `render`."""
     r = sub.add_parser("run", help="evaluate a method on a suite split")
     r.add_argument("--method", required=True)
-    suite_args(r)
+    _suite_args(r)
     r.add_argument("--split", default="test", help="test (default), hand-scale, viewpoint, val, train")
     r.add_argument("--checkpoint", help="checkpoint folder of a learned method")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -324,8 +328,17 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--plan", help="a plan .npz (GripperPlan.to_arrays) instead of a method")
     rd.add_argument("--camera", default="third_person")
     rd.add_argument("-o", "--output", default="episode.mp4")
-    suite_args(rd)
+    _suite_args(rd)
     rd.set_defaults(func=cmd_render)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="h2g-bench", description="Hand-to-gripper transfer benchmark (CosmoH2G) on a "
+                                "simulated Galaxea R1 Lite.")
+    p.add_argument("--version", action="version", version=f"h2g-bench {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_add_data_parsers, _add_methods_and_train_parsers, _add_run_and_result_parsers):
+        add(sub)
     return p
 
 

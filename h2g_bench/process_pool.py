@@ -89,19 +89,83 @@ def run_isolated(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: Iterabl
     ``fn`` is expected to turn its own errors into results). ``begin_info`` is what the task passed to
     ``begin`` (None if it never began). Results come in completion order.
     """
-    ctx = mp.get_context("spawn")
-    queue: deque[tuple[int, Any]] = deque(enumerate(tasks))
-    pool: list[_Worker] = []
-    startup_deaths = 0
+    pool = _Pool(fn, deque(enumerate(tasks)), workers, hard_limit_s, on_failure, initializer, max_tasks_per_worker)
+    try:
+        while pool.queue or pool.busy():
+            pool.fill()
+            busy = pool.busy()
+            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=poll_s)
+            for w in busy:
+                yield from pool.check(w, ready, time.monotonic())
+    finally:
+        pool.close()
 
-    def start() -> _Worker:
-        parent, child = ctx.Pipe()
-        p = ctx.Process(target=_worker_main, args=(child, fn, initializer), daemon=True)
-        p.start()
-        child.close()
-        return _Worker(process=p, conn=parent)
 
-    def stop(w: _Worker, kill: bool = False) -> None:
+class _Pool:
+    """The workers of one :func:`run_isolated` call and what each is doing."""
+
+    def __init__(self, fn, queue: deque, size: int, hard_limit_s: float, on_failure, initializer,
+                 max_tasks: int):
+        self.fn, self.queue, self.size, self.hard_limit_s = fn, queue, size, hard_limit_s
+        self.on_failure, self.initializer, self.max_tasks = on_failure, initializer, max_tasks
+        self.ctx = mp.get_context("spawn")
+        self.workers: list[_Worker] = []
+        self.startup_deaths = 0
+
+    def busy(self) -> list[_Worker]:
+        return [w for w in self.workers if w.task is not None]
+
+    def fill(self) -> None:
+        """Start workers up to the pool size and give every idle one the next task."""
+        while self.queue and len(self.workers) < self.size:
+            parent, child = self.ctx.Pipe()
+            p = self.ctx.Process(target=_worker_main, args=(child, self.fn, self.initializer), daemon=True)
+            p.start()
+            child.close()
+            self.workers.append(_Worker(process=p, conn=parent))
+        for w in self.workers:
+            if w.task is None and self.queue:
+                w.task = self.queue.popleft()
+                w.sent_at, w.began_at, w.begin_info = time.monotonic(), None, None
+                w.conn.send(w.task)
+
+    def check(self, w: _Worker, ready: list, now: float) -> Iterator[Any]:
+        """Whatever one busy worker has to say (a message, its death, an overrun), as results."""
+        if w.conn in ready:
+            try:
+                kind, _i, payload = w.conn.recv()
+            except (EOFError, OSError):
+                yield self.fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
+                return
+            if kind == "begin":
+                w.began_at, w.begin_info = now, payload
+                return
+            task, w.task = w.task, None
+            w.done += 1
+            self.startup_deaths = 0
+            yield payload if kind == "done" else self.on_failure(task[1], "crashed", payload, w.begin_info)
+            if w.done >= self.max_tasks:
+                self.stop(w)  # recycled: bounds whatever a long-lived worker leaks
+        elif w.process.sentinel in ready and not w.conn.poll():
+            yield self.fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
+        elif w.began_at is not None and now - w.began_at > self.hard_limit_s:
+            yield self.fail(w, "timeout", f"killed after {self.hard_limit_s:g} s (the task ignored its time limit)")
+        elif w.began_at is None and now - w.sent_at > SETUP_LIMIT_S:
+            yield self.fail(w, "timeout", f"killed after {SETUP_LIMIT_S:g} s of setup without beginning")
+
+    def fail(self, w: _Worker, status: str, message: str) -> Any:
+        """The result of the task a worker was killed or died on; the worker is gone afterwards."""
+        assert w.task is not None
+        if w.began_at is None and w.done == 0 and status == "crashed":
+            self.startup_deaths += 1
+            if self.startup_deaths >= 2:
+                raise WorkerStartupError(f"worker processes die before beginning a task ({message}); "
+                                         "the task's setup (e.g. loading the method) kills the process")
+        out = self.on_failure(w.task[1], status, message, w.begin_info)
+        self.stop(w, kill=True)
+        return out
+
+    def stop(self, w: _Worker, kill: bool = False) -> None:
         with contextlib.suppress(Exception):
             if kill:
                 w.process.kill()
@@ -112,63 +176,11 @@ def run_isolated(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: Iterabl
             w.process.kill()
             w.process.join()
         w.conn.close()
-        pool.remove(w)
+        self.workers.remove(w)
 
-    def dispatch(w: _Worker) -> None:
-        w.task = queue.popleft()
-        w.sent_at, w.began_at, w.begin_info = time.monotonic(), None, None
-        w.conn.send(w.task)
-
-    def fail(w: _Worker, status: str, message: str) -> Any:
-        nonlocal startup_deaths
-        assert w.task is not None
-        if w.began_at is None and w.done == 0 and status == "crashed":
-            startup_deaths += 1
-            if startup_deaths >= 2:
-                raise WorkerStartupError(f"worker processes die before beginning a task ({message}); "
-                                         "the task's setup (e.g. loading the method) kills the process")
-        out = on_failure(w.task[1], status, message, w.begin_info)
-        stop(w, kill=True)
-        return out
-
-    try:
-        while queue or any(w.task is not None for w in pool):
-            while queue and len(pool) < workers:
-                pool.append(start())
-            for w in pool:
-                if w.task is None and queue:
-                    dispatch(w)
-            busy = [w for w in pool if w.task is not None]
-            ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=poll_s)
-            now = time.monotonic()
-            for w in list(busy):
-                if w.conn in ready:
-                    try:
-                        kind, _i, payload = w.conn.recv()
-                    except (EOFError, OSError):
-                        yield fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
-                        continue
-                    if kind == "begin":
-                        w.began_at, w.begin_info = now, payload
-                        continue
-                    task, w.task = w.task, None
-                    w.done += 1
-                    startup_deaths = 0
-                    if kind == "done":
-                        yield payload
-                    else:
-                        yield on_failure(task[1], "crashed", payload, w.begin_info)
-                    if w.done >= max_tasks_per_worker:
-                        stop(w)
-                elif w.process.sentinel in ready and not w.conn.poll():
-                    yield fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
-                elif w.began_at is not None and now - w.began_at > hard_limit_s:
-                    yield fail(w, "timeout", f"killed after {hard_limit_s:g} s (the task ignored its time limit)")
-                elif w.began_at is None and now - w.sent_at > SETUP_LIMIT_S:
-                    yield fail(w, "timeout", f"killed after {SETUP_LIMIT_S:g} s of setup without beginning")
-    finally:
-        for w in list(pool):
-            stop(w, kill=bool(w.task is not None))
+    def close(self) -> None:
+        for w in list(self.workers):
+            self.stop(w, kill=w.task is not None)
 
 
 def _exitcode(w: _Worker) -> Any:

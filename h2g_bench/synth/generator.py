@@ -348,7 +348,11 @@ def place_demonstration_grasp(obj: ObjectAsset, hand: HandModel, grasp: Grasp, O
 
 def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
                cfg: GeneratorConfig) -> _Task:
-    """Start pose, grasp, hand placement and a reachable motion of the requested kind."""
+    """Start pose, grasp, hand placement and a reachable motion of the requested kind.
+
+    One function (~90 lines) because its random draws must keep their order across every listed
+    revision (each rebuilds byte for byte); the phases are marked below.
+    """
     # -- start pose and grasp ------------------------------------------------------------
     k1 = int(rng.choice(len(obj.stable), p=obj.stable_prob))
     xy1 = (rng.uniform(*cfg.workspace_x), rng.uniform(*cfg.workspace_y))
@@ -468,11 +472,33 @@ def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episo
             reason = str(e)
     if task is None:
         raise Rejected(reason)
-    O1, O2, t_obj, O_path = task.O1, task.O2, task.t_obj, task.O_path
-    arm, grasp, hg, c_obj, kind = task.arm, task.grasp, task.hand_grasp, task.contact_obj, task.kind
-    W1 = O1 @ grasp.T_obj_tcp
+    human = _human_demonstration(task, hand, rng, cfg)
+    umi = _umi_execution(task, rng, cfg)
+    sim_ts = trajectory_similarity(umi.W_manip[:, :3, 3],
+                                   human.contact_centre[human.grasp_index : human.release_index + 1])
+    if sim_ts < cfg.similarity_threshold:
+        raise Rejected(f"pair similarity {sim_ts:.3f} below {cfg.similarity_threshold}")
+    return _assemble(obj, demo, viewpoint, episode_id, seed, cfg, task, hand, human, umi, sim_ts, mass)
 
-    # -- the human demonstration ----------------------------------------------------------
+
+@dataclass
+class _HumanDemo:
+    """The human side of a take, noise-free: wrist poses, articulation, surface, skeleton, contact centre."""
+
+    wrist: np.ndarray  # (N_h, 4, 4)
+    articulation: list[HandPose]
+    object_poses: np.ndarray  # (N_h, 4, 4)
+    points: np.ndarray  # (N_h, M_h, 3)
+    keypoints: np.ndarray  # (N_h, 21, 3)
+    contact_centre: np.ndarray  # (N_h, 3)
+    grasp_index: int
+    release_index: int
+
+
+def _human_demonstration(task: _Task, hand: HandModel, rng: np.random.Generator, cfg: GeneratorConfig) -> _HumanDemo:
+    """Reach (fingers closing over its last quarter) → the manipulation, with the object slipping in
+    the hand → release → retreat, at ``FPS``. Draws from ``rng`` in a fixed order (a revision's bytes)."""
+    O1, O2, O_path, hg, c_obj = task.O1, task.O2, task.O_path, task.hand_grasp, task.contact_obj
     n_m = len(O_path)
     slip_p = np.linspace(0, 1, n_m)[:, None] * rng.normal(size=3) * cfg.slip_max_mm / 1000 / np.sqrt(3)
     slip_r = np.linspace(0, 1, n_m)[:, None] * rng.normal(size=3) * np.radians(cfg.slip_max_deg) / np.sqrt(3)
@@ -515,14 +541,32 @@ def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episo
         frames_art.append(open_p)
     N_h = len(frames_pose)
     wrist = np.stack(frames_pose)
-    t_hand = np.arange(N_h) / FPS
     obj_poses = np.concatenate([np.repeat(O1[None], n_reach, 0), O_path, np.repeat(O2[None], n_rel + n_ret, 0)])
     true_pts = np.stack([transform_points(wrist[i], hand.points(frames_art[i])) for i in range(N_h)])
     true_kp = np.stack([transform_points(wrist[i], hand.joints(frames_art[i])) for i in range(N_h)])
     c_hand_local = transform_points(invert_pose(hg.T_obj_hand), c_obj[None])[0]  # contact centre in the hand frame
     contact_centre = transform_points(wrist, np.repeat(c_hand_local[None, None], N_h, 0))[:, 0]
+    return _HumanDemo(wrist, frames_art, obj_poses, true_pts, true_kp, contact_centre, hand_grasp_index,
+                      hand_release_index)
 
-    # -- the paired UMI execution ---------------------------------------------------------
+
+@dataclass
+class _UmiDemo:
+    """The paired UMI side of a take: its TCP poses over approach, manipulation and retreat."""
+
+    poses: np.ndarray  # (N_g, 4, 4)
+    timestamps: np.ndarray
+    width: np.ndarray
+    W_manip: np.ndarray  # the manipulation part of ``poses``
+    grasp_index: int
+    release_index: int
+
+
+def _umi_execution(task: _Task, rng: np.random.Generator, cfg: GeneratorConfig) -> _UmiDemo:
+    """The operator replays the object path at their own pace (time warp) with small path deviations,
+    starting at the grasp and placing where the hand placed; 5 frames of approach and of retreat."""
+    O2, t_obj, O_path, grasp = task.O2, task.t_obj, task.O_path, task.grasp
+    W1 = task.O1 @ grasp.T_obj_tcp
     speed = rng.uniform(*cfg.umi_speed_range)
     t_umi_manip = time_warp(t_obj, rng, speed)
     n_umi = int(np.floor(t_umi_manip[-1] * FPS)) + 1
@@ -537,42 +581,33 @@ def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episo
     back = np.stack([_pregrasp(W_umi[-1], 0.08 * (i + 1) / n_back) for i in range(n_back)])
     G = np.concatenate([approach[:-1], W_umi, back])
     grasp_index = n_app - 1
-    release_index = grasp_index + len(W_umi) - 1
-    t_g = np.arange(len(G)) / FPS
     width = np.concatenate([np.full(n_app - 1, UMI.max_width), np.full(len(W_umi), grasp.width),
                             np.full(n_back, UMI.max_width)])
+    return _UmiDemo(G, np.arange(len(G)) / FPS, width, W_umi, grasp_index, grasp_index + len(W_umi) - 1)
 
-    sim_ts = trajectory_similarity(W_umi[:, :3, 3], contact_centre[hand_grasp_index : hand_release_index + 1])
-    if sim_ts < cfg.similarity_threshold:
-        raise Rejected(f"pair similarity {sim_ts:.3f} below {cfg.similarity_threshold}")
 
-    # -- observations -----------------------------------------------------------------------
+def _observe(obj: ObjectAsset, human: _HumanDemo, hand: HandModel, task: _Task, viewpoint: str, seed: int,
+             cfg: GeneratorConfig) -> tuple[dict[str, np.ndarray], float]:
+    """What the capture reports from the viewpoint's camera — the hand estimator's noisy surface and
+    skeleton (worse under occlusion, adult-shaped for children), 2-D object tracks, contact maps — and
+    the mean occlusion of the hand."""
     cam = CAMERAS[viewpoint]
     K, T_wc = cam.K(), cam.T_world_cam()
-    obj_pts_world = np.stack([transform_points(obj_poses[i], obj.points[::8]) for i in range(N_h)])
-    occl = np.array([occlusion_fraction(true_kp[i], obj_pts_world[i], K, T_wc) for i in range(N_h)])
+    N_h = len(human.wrist)
+    obj_pts_world = np.stack([transform_points(human.object_poses[i], obj.points[::8]) for i in range(N_h)])
+    occl = np.array([occlusion_fraction(human.keypoints[i], obj_pts_world[i], K, T_wc) for i in range(N_h)])
     scale_ratio = 1.0
     if hand.scale < MIN_ADULT_SCALE:  # estimator trained on adult MANO shapes
         scale_ratio = MIN_ADULT_SCALE / hand.scale
-    point_joint = _point_joint_map(hand, frames_art[hand_grasp_index])
-    obs_pts, obs_kp, valid = observe_hand(true_pts, true_kp, point_joint, wrist, occl, T_wc,
+    point_joint = _point_joint_map(hand, human.articulation[human.grasp_index])
+    obs_pts, obs_kp, valid = observe_hand(human.points, human.keypoints, point_joint, human.wrist, occl, T_wc,
                                           np.random.default_rng(derive_seed(seed, "estimator")),
                                           EstimatorNoise(), scale_ratio)
     track_ids = np.sort(np.random.default_rng(derive_seed(seed, "tracks")).choice(
         len(obj.points), cfg.track_points, replace=False))
-    tracks, vis = track_points(obj.points, obj.normals, track_ids, obj_poses, true_pts, K, T_wc,
+    tracks, vis = track_points(obj.points, obj.normals, track_ids, human.object_poses, human.points, K, T_wc,
                                np.random.default_rng(derive_seed(seed, "tracker")))
-    cm_start = contact_map(transform_points(O1, obj.points), obs_pts[hand_grasp_index])
-    cm_end = contact_map(transform_points(O2, obj.points), obs_pts[hand_release_index])
-
-    rot_total = float(np.degrees(geodesic_angle(O1[:3, :3], O2[:3, :3])))
-    rot_path = float(np.degrees(np.sum(geodesic_angle(O_path[:-1, :3, :3], O_path[1:, :3, :3]))))
-    arrays = {
-        "object_points": obj.points.astype(np.float32),
-        "object_normals": obj.normals.astype(np.float32),
-        "object_pose_start": O1,
-        "object_pose_end": O2,
-        "hand_timestamps": t_hand,
+    return {
         "hand_points": obs_pts.astype(np.float16),
         "hand_keypoints": obs_kp.astype(np.float32),
         "hand_valid": valid,
@@ -582,17 +617,35 @@ def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episo
         "object_track_ids": track_ids.astype(np.int32),
         "object_tracks_2d": tracks.astype(np.float32),
         "track_visibility": vis,
-        "contact_map_start": cm_start.astype(np.float32),
-        "contact_map_end": cm_end.astype(np.float32),
-        "gripper_timestamps": t_g,
-        "gripper_poses": G,
-        "gripper_width": width,
+        "contact_map_start": contact_map(transform_points(task.O1, obj.points),
+                                         obs_pts[human.grasp_index]).astype(np.float32),
+        "contact_map_end": contact_map(transform_points(task.O2, obj.points),
+                                       obs_pts[human.release_index]).astype(np.float32),
+    }, float(occl.mean())
+
+
+def _assemble(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episode_id: str, seed: int,
+              cfg: GeneratorConfig, task: _Task, hand: HandModel, human: _HumanDemo, umi: _UmiDemo,
+              sim_ts: float, mass: float) -> Episode:
+    """The stored episode: observations, the paired UMI trajectory, truth, attributes, diagnostics."""
+    O1, O2, O_path = task.O1, task.O2, task.O_path
+    observed, occlusion_mean = _observe(obj, human, hand, task, viewpoint, seed, cfg)
+    arrays = {
+        "object_points": obj.points.astype(np.float32),
+        "object_normals": obj.normals.astype(np.float32),
+        "object_pose_start": O1,
+        "object_pose_end": O2,
+        "hand_timestamps": np.arange(len(human.wrist)) / FPS,
+        **observed,
+        "gripper_timestamps": umi.timestamps,
+        "gripper_poses": umi.poses,
+        "gripper_width": umi.width,
     }
     truth = {
-        "hand_keypoints": true_kp.astype(np.float32),
-        "wrist_poses": wrist,
-        "hand_contact_centre": contact_centre,
-        "object_poses": obj_poses,
+        "hand_keypoints": human.keypoints.astype(np.float32),
+        "wrist_poses": human.wrist,
+        "hand_contact_centre": human.contact_centre,
+        "object_poses": human.object_poses,
     }
     attrs = {
         "episode_id": episode_id,
@@ -603,24 +656,24 @@ def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episo
         "demonstrator_id": demo.id,
         "hand_scale": float(hand.scale),
         "viewpoint": viewpoint,
-        "hand_grasp_index": int(hand_grasp_index),
-        "hand_release_index": int(hand_release_index),
-        "grasp_index": int(grasp_index),
-        "release_index": int(release_index),
-        "grasp_type": hg.grasp_type,
+        "hand_grasp_index": int(human.grasp_index),
+        "hand_release_index": int(human.release_index),
+        "grasp_index": int(umi.grasp_index),
+        "release_index": int(umi.release_index),
+        "grasp_type": task.hand_grasp.grasp_type,
         "pair_similarity": float(sim_ts),
     }
     extra = {
-        "motion": kind,
-        "rotation_deg": rot_total,
-        "rotation_path_deg": rot_path,
-        "arm_hint": arm,
+        "motion": task.kind,
+        "rotation_deg": float(np.degrees(geodesic_angle(O1[:3, :3], O2[:3, :3]))),
+        "rotation_path_deg": float(np.degrees(np.sum(geodesic_angle(O_path[:-1, :3, :3], O_path[1:, :3, :3])))),
+        "arm_hint": task.arm,
         "family": obj.family,
         "mass_kg": mass,
-        "grasp_width": float(grasp.width),
+        "grasp_width": float(task.grasp.width),
         "seed": int(seed),
-        "occlusion_mean": float(occl.mean()),
-        "fingers_touching": list(hg.touching),
+        "occlusion_mean": occlusion_mean,
+        "fingers_touching": list(task.hand_grasp.touching),
     }
     return Episode(arrays=arrays, truth=truth, attrs=attrs, extra=extra)
 

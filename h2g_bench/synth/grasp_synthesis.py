@@ -156,7 +156,11 @@ class HandFit:
 
 def hand_fit(hand: HandModel, grasp: Grasp, grasp_type: str, sdf: GridSDF, rng: np.random.Generator,
              twist_deg: float = 15.0) -> HandFit:
-    """Initial alignment (one draw of ``rng``: the twist about the closing axis) and the fit's terms."""
+    """Initial alignment (one draw of ``rng``: the twist about the closing axis) and the fit's terms.
+
+    Longer than the project's ~80 lines on purpose: the residual and its closed-form Jacobian are one
+    closure each and stay side by side, so that a change to a term cannot miss its derivative.
+    """
     from h2g_bench.geometry import axis_angle_to_matrix
 
     pose0 = open_pose(grasp_type)

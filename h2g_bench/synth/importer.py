@@ -176,12 +176,57 @@ def _read_object(src: Path, object_id: str, cache: dict[str, Any]) -> dict[str, 
 
 def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | None = None) -> Episode:
     """One recorded episode → an :class:`Episode` (validated against the schema)."""
-    from h2g_bench.manipulation import detect_grasp_window, induced_object_poses
     from h2g_bench.metrics import trajectory_similarity
-    from h2g_bench.seeding import derive_seed
-    from h2g_bench.synth.observe import contact_map, hand_contact_centre, track_points
+    from h2g_bench.synth.observe import contact_map
 
-    src = Path(src)
+    folder, meta_path, meta = _read_meta(Path(src), episode_id)
+    obj = _read_object(Path(src), meta["object_id"], {} if objects is None else objects)
+    rec = _read_streams(folder)
+    hand, objp, umi = rec["hand"], rec["object"], rec["umi"]
+    H, kp = hand["vertices"].astype(float), hand["keypoints"].astype(float)
+    n_h = len(H)
+    O1, ON = objp["pose_start"].astype(float), objp["pose_end"].astype(float)
+    pts = obj["points"]
+    g0, g1, a, b = _windows(meta, meta_path, folder / "umi.npz", H, pts, O1, ON, umi["width"].astype(float))
+    O_t, centre = _object_motion(folder / "hand.npz", objp, H, pts, g0, g1)
+    ids, tracks, vis = _tracks(folder, obj, O_t, H, rec["K"], rec["T_wc"], episode_id, n_h)
+
+    # hand length ≈ the wrist → middle fingertip bone chain (unchanged by finger curl), median over frames
+    chain = (0, 4, 5, 6, 18)  # wrist, middle MCP, PIP, DIP, tip
+    hand_length = float(np.median(sum(np.linalg.norm(kp[:, j] - kp[:, i], axis=1) for i, j in zip(chain, chain[1:]))))
+    arrays = {
+        "object_points": pts.astype(np.float32), "object_normals": obj["normals"].astype(np.float32),
+        "object_pose_start": O1, "object_pose_end": ON,
+        "hand_timestamps": hand["timestamps"].astype(float), "hand_points": H.astype(np.float16),
+        "hand_keypoints": kp.astype(np.float32),
+        "hand_valid": hand["valid"].astype(bool) if "valid" in hand else np.ones(n_h, dtype=bool),
+        "camera_K": rec["K"], "camera_T_world_cam": rec["T_wc"], "camera_image_size": rec["size"],
+        "object_track_ids": ids, "object_tracks_2d": tracks.astype(np.float32), "track_visibility": vis,
+        "contact_map_start": contact_map(transform_points(O1, pts), H[g0]).astype(np.float32),
+        "contact_map_end": contact_map(transform_points(ON, pts), H[g1]).astype(np.float32),
+        "gripper_timestamps": umi["timestamps"].astype(float), "gripper_poses": umi["poses"].astype(float),
+        "gripper_width": umi["width"].astype(float),
+    }
+    truth = {"hand_keypoints": kp.astype(np.float32), "wrist_poses": wrist_frames(kp),
+             "hand_contact_centre": centre, "object_poses": O_t}
+    sim = trajectory_similarity(umi["poses"][a : b + 1, :3, 3], centre[g0 : g1 + 1])
+    attrs = {
+        "episode_id": episode_id, "object_id": meta["object_id"], "category": obj["category"],
+        "hand_side": meta["hand_side"], "demonstrator": meta["demonstrator"], "demonstrator_id": meta["demonstrator_id"],
+        "hand_scale": float(meta.get("hand_scale", hand_length / REFERENCE_HAND_LENGTH)),
+        "viewpoint": meta["viewpoint"], "hand_grasp_index": g0, "hand_release_index": g1,
+        "grasp_index": a, "release_index": b, "grasp_type": str(meta.get("grasp_type", "unknown")),
+        "pair_similarity": float(sim),
+    }
+    rot = float(np.degrees(geodesic_angle(O1[:3, :3], ON[:3, :3])))
+    ep = Episode(arrays=arrays, truth=truth, attrs=attrs,
+                 extra={"imported_from": str(folder), "rotation_deg": rot, "family": obj["family"], "motion": "recorded"})
+    validate_episode(ep, folder)
+    return ep
+
+
+def _read_meta(src: Path, episode_id: str) -> tuple[Path, Path, dict[str, Any]]:
+    """(the episode's folder, its meta.json, the checked metadata)."""
     check_id(episode_id, what="episode folder name", path=src / "episodes", field=None)
     folder = resolve_inside(src / "episodes", episode_id, path=src / "episodes", field=None)
     meta_path = folder / "meta.json"
@@ -198,8 +243,11 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
                           ("hand_side", HAND_SIDES)):
         if meta[name] not in allowed:
             raise DatasetError(meta_path, name, f"{meta[name]!r} not in {allowed}")
-    obj = _read_object(src, meta["object_id"], {} if objects is None else objects)
+    return folder, meta_path, meta
 
+
+def _read_streams(folder: Path) -> dict[str, Any]:
+    """hand.npz, object.npz, umi.npz and camera.json, each checked for shapes, lengths and proper poses."""
     hp = folder / "hand.npz"
     hand = _npz(hp, {"timestamps": (None,), "vertices": (None, None, 3), "keypoints": (None, 21, 3)}, {"valid": (None,)})
     n_h = len(hand["timestamps"])
@@ -224,24 +272,39 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
     K, T_wc = _matrix(cp, cam, "K", (3, 3)), _matrix(cp, cam, "T_world_cam", (4, 4))
     size = _matrix(cp, cam, "image_size", (2,)).astype(np.int32)
     _check_poses(cp, "T_world_cam", T_wc)
+    return {"hand": hand, "object": objp, "umi": umi, "K": K, "T_wc": T_wc, "size": size}
 
-    H = hand["vertices"].astype(float)
-    kp = hand["keypoints"].astype(float)
-    O1, ON = objp["pose_start"].astype(float), objp["pose_end"].astype(float)
-    pts = obj["points"]
+
+def _windows(meta: dict[str, Any], meta_path: Path, umi_path: Path, H: np.ndarray, pts: np.ndarray, O1: np.ndarray,
+             ON: np.ndarray, width: np.ndarray) -> tuple[int, int, int, int]:
+    """(hand grasp, hand release, UMI grasp, UMI release) frames: as annotated, else detected (the hand's
+    from contact, the UMI's from its opening)."""
+    from h2g_bench.manipulation import detect_grasp_window
+
     if "hand_grasp_index" in meta and "hand_release_index" in meta:
         g0, g1 = int(meta["hand_grasp_index"]), int(meta["hand_release_index"])
     else:
         g0, g1 = detect_grasp_window(H, pts, O1, ON)
-    if not 0 <= g0 < g1 < n_h:
-        raise DatasetError(meta_path, "hand_grasp_index", f"grasp/release frames ({g0}, {g1}) not inside [0, {n_h})")
+    if not 0 <= g0 < g1 < len(H):
+        raise DatasetError(meta_path, "hand_grasp_index", f"grasp/release frames ({g0}, {g1}) not inside [0, {len(H)})")
     if "grasp_index" in meta and "release_index" in meta:
-        a, b = int(meta["grasp_index"]), int(meta["release_index"])
-    else:
-        try:
-            a, b = _umi_window(umi["width"].astype(float))
-        except ValueError as e:
-            raise DatasetError(up, "width", str(e)) from e
+        return g0, g1, int(meta["grasp_index"]), int(meta["release_index"])
+    try:
+        a, b = _umi_window(width)
+    except ValueError as e:
+        raise DatasetError(umi_path, "width", str(e)) from e
+    return g0, g1, a, b
+
+
+def _object_motion(hand_path: Path, objp: dict[str, np.ndarray], H: np.ndarray, pts: np.ndarray, g0: int,
+                   g1: int) -> tuple[np.ndarray, np.ndarray]:
+    """(object pose per hand frame: recorded, else carried by the hand's contact region; the hand's
+    contact centre per frame)."""
+    from h2g_bench.manipulation import induced_object_poses
+    from h2g_bench.synth.observe import hand_contact_centre
+
+    n_h = len(H)
+    O1, ON = objp["pose_start"].astype(float), objp["pose_end"].astype(float)
     W1 = transform_points(O1, pts)
     d = np.linalg.norm(H[g0][:, None] - W1[None, ::4], axis=2).min(1)
     region = np.flatnonzero(d < 0.04)
@@ -249,7 +312,7 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
         O_t = objp["poses"].astype(float)
     else:
         if len(region) < 3:
-            raise DatasetError(hp, "vertices", f"the hand does not touch the object at the grasp frame {g0}")
+            raise DatasetError(hand_path, "vertices", f"the hand does not touch the object at the grasp frame {g0}")
         O_t = np.concatenate([np.repeat(O1[None], g0, 0), induced_object_poses(H, O1, g0, g1, region),
                               np.repeat(ON[None], n_h - g1 - 1, 0)])
         O_t[g1:] = ON
@@ -257,8 +320,16 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
     for i in range(n_h):
         c = hand_contact_centre(H[i], transform_points(O_t[i], pts))
         centre.append(c if c is not None else (centre[-1] if centre else H[i].mean(0)))
-    centre = np.asarray(centre)
+    return O_t, np.asarray(centre)
 
+
+def _tracks(folder: Path, obj: dict[str, Any], O_t: np.ndarray, H: np.ndarray, K: np.ndarray, T_wc: np.ndarray,
+            episode_id: str, n_h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(track point ids, 2-D tracks, visibility): the recording's tracks.npz, else simulated ones."""
+    from h2g_bench.seeding import derive_seed
+    from h2g_bench.synth.observe import track_points
+
+    pts = obj["points"]
     tk = folder / "tracks.npz"
     rng = np.random.default_rng(derive_seed("import", episode_id))
     if tk.exists():
@@ -266,44 +337,10 @@ def read_recording(src: str | Path, episode_id: str, objects: dict[str, Any] | N
         from scipy.spatial import cKDTree
 
         _, ids = cKDTree(pts).query(tr["points_object"].astype(float))
-        ids = ids.astype(np.int32)
-        tracks, vis = tr["tracks_2d"].astype(float), tr["visibility"].astype(bool)
-    else:
-        ids = np.sort(rng.choice(len(pts), N_TRACKS, replace=False)).astype(np.int32)
-        tracks, vis = track_points(pts, obj["normals"], ids, O_t, H, K, T_wc, rng)
-
-    grasp_type = str(meta.get("grasp_type", "unknown"))
-    # hand length ≈ the wrist → middle fingertip bone chain (unchanged by finger curl), median over frames
-    chain = (0, 4, 5, 6, 18)  # wrist, middle MCP, PIP, DIP, tip
-    hand_length = float(np.median(sum(np.linalg.norm(kp[:, b] - kp[:, a], axis=1) for a, b in zip(chain, chain[1:]))))
-    arrays = {
-        "object_points": pts.astype(np.float32), "object_normals": obj["normals"].astype(np.float32),
-        "object_pose_start": O1, "object_pose_end": ON,
-        "hand_timestamps": hand["timestamps"].astype(float), "hand_points": H.astype(np.float16),
-        "hand_keypoints": kp.astype(np.float32),
-        "hand_valid": hand["valid"].astype(bool) if "valid" in hand else np.ones(n_h, dtype=bool),
-        "camera_K": K, "camera_T_world_cam": T_wc, "camera_image_size": size,
-        "object_track_ids": ids, "object_tracks_2d": tracks.astype(np.float32), "track_visibility": vis,
-        "contact_map_start": contact_map(W1, H[g0]).astype(np.float32),
-        "contact_map_end": contact_map(transform_points(ON, pts), H[g1]).astype(np.float32),
-        "gripper_timestamps": umi["timestamps"].astype(float), "gripper_poses": umi["poses"].astype(float),
-        "gripper_width": umi["width"].astype(float),
-    }
-    truth = {"hand_keypoints": kp.astype(np.float32), "wrist_poses": wrist_frames(kp),
-             "hand_contact_centre": centre, "object_poses": O_t}
-    sim = trajectory_similarity(umi["poses"][a : b + 1, :3, 3], centre[g0 : g1 + 1])
-    attrs = {
-        "episode_id": episode_id, "object_id": meta["object_id"], "category": obj["category"],
-        "hand_side": meta["hand_side"], "demonstrator": meta["demonstrator"], "demonstrator_id": meta["demonstrator_id"],
-        "hand_scale": float(meta.get("hand_scale", hand_length / REFERENCE_HAND_LENGTH)),
-        "viewpoint": meta["viewpoint"], "hand_grasp_index": g0, "hand_release_index": g1,
-        "grasp_index": a, "release_index": b, "grasp_type": grasp_type, "pair_similarity": float(sim),
-    }
-    rot = float(np.degrees(geodesic_angle(O1[:3, :3], ON[:3, :3])))
-    ep = Episode(arrays=arrays, truth=truth, attrs=attrs,
-                 extra={"imported_from": str(folder), "rotation_deg": rot, "family": obj["family"], "motion": "recorded"})
-    validate_episode(ep, folder)
-    return ep
+        return ids.astype(np.int32), tr["tracks_2d"].astype(float), tr["visibility"].astype(bool)
+    ids = np.sort(rng.choice(len(pts), N_TRACKS, replace=False)).astype(np.int32)
+    tracks, vis = track_points(pts, obj["normals"], ids, O_t, H, K, T_wc, rng)
+    return ids, tracks, vis
 
 
 # ----------------------------------------------------------------------------- the whole import
