@@ -28,6 +28,7 @@ from h2g_bench.data.schema import Episode
 from h2g_bench.geometry import pose_to_pos_quat, quat_to_matrix
 from h2g_bench.metrics import SR_FRACTION, TABLE_WIDTH
 from h2g_bench.scoring import score_episode
+from h2g_bench.sim.assets import mesh_hash
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS
 from h2g_bench.sim.scene_constants import CONTROL_DT, TABLE_CENTER, TABLE_SIZE, TABLE_TOP_Z
@@ -35,6 +36,7 @@ from h2g_bench.sim.simulation import Simulation
 
 CONTROL_MODES = ("ee_pose", "joint_pos")
 CLOSED_BELOW = 0.5  # gripper command below this counts as "holding" for the manipulation phase
+SCENE_CACHE_SIZE = 4  # compiled scenes an env keeps (a runner orders nothing, so objects recur out of order)
 
 
 class PlaceEnv(gym.Env):
@@ -60,6 +62,7 @@ class PlaceEnv(gym.Env):
         self._episode_ids = episodes
         self._dataset: Dataset | None = dataset if isinstance(dataset, Dataset) else None
         self.sim: Simulation | None = None
+        self._scenes: dict[str, Simulation] = {}  # compiled scenes by object mesh, least recently used first
         # the episode being scored; private because its target and truth are the answer (methods get
         # info["demo"], a read-only copy without gripper or truth fields)
         self._episode: Episode | None = None
@@ -150,13 +153,23 @@ class PlaceEnv(gym.Env):
         return arm
 
     def _load_scene(self, episode: Episode, mesh: Any) -> None:
-        """Build the episode's scene (robot, table, the object at its start, the target marker)."""
+        """The episode's scene (robot, table, the object at its start, the target marker): compiled once
+        per object and env, then moved to each episode's poses (:meth:`Simulation.set_episode_poses`)."""
         if self.sim is not None:
             self.sim.close_renderer()
         # forget the previous episode first: an interrupted reset must not leave its scene looking current
         self.sim, self._episode = None, None
         self._reset_record()
-        sim = Simulation(mesh, episode.arrays["object_pose_start"], episode.arrays["object_pose_end"])
+        start, end = episode.arrays["object_pose_start"], episode.arrays["object_pose_end"]
+        key = mesh_hash(mesh)
+        sim = self._scenes.pop(key, None)
+        if sim is None:
+            sim = Simulation(mesh, start, end)
+        else:
+            sim.set_episode_poses(start, end)
+        self._scenes[key] = sim  # most recently used last
+        while len(self._scenes) > SCENE_CACHE_SIZE:
+            self._scenes.pop(next(iter(self._scenes)))
         self.sim, self._episode = sim, episode
 
     def _initialize_episode(self, episode: Episode, arm: str) -> None:

@@ -249,3 +249,21 @@ def test_oracle_replay_through_the_executor_succeeds(env, smoke):
 def test_names_are_consistent():
     n = RobotNames("left")
     assert n.joints[0] == "left_arm_joint1" and n.tcp_site == "left_tcp"
+
+
+def test_a_reused_scene_executes_bit_for_bit_like_a_freshly_compiled_one(smoke):
+    """Scenes are compiled once per object and env (issue 21); moving them to another episode's poses
+    must leave every trajectory exactly as a fresh compile gives it, in any order of episodes."""
+    from h2g_bench.envs.place import PlaceEnv
+    from h2g_bench.plan import umi_plan
+    from h2g_bench.sim.executor import execute
+
+    order = ["test-000-00", "test-000-01", "test-001-00", "test-000-00"]
+    reused = PlaceEnv(dataset=smoke)
+    for eid in order:
+        ep = smoke.load(eid)
+        a = execute(PlaceEnv(dataset=smoke), umi_plan(ep), ep, seed=3).trajectory
+        b = execute(reused, umi_plan(ep), ep, seed=3).trajectory
+        for k in ("object_poses", "tcp_poses", "closed"):
+            assert np.array_equal(a[k], b[k]), (eid, k)
+    assert len(reused._scenes) == 2  # test-000 compiled once for its three episodes

@@ -47,6 +47,31 @@ class Simulation:
         self.reset()
 
     # ------------------------------------------------------------------------------ state
+    def set_episode_poses(self, object_pose: np.ndarray, target_pose: np.ndarray | None) -> None:
+        """Reuse this compiled scene for another episode of the same object: move the object's start
+        and the target ghost, recompute the model's pose-dependent constants, reset.
+
+        Compiling the MJCF is most of a reset's cost; what depends on the poses in a compiled model is
+        the object's qpos0 (and spring reference), the two bodies' frames and what ``mj_setConst``
+        derives from qpos0 (invweights, mean inertia). Everything the dynamics read then equals a
+        fresh compile's, bit for bit (tested); only ``stat.center``/``meansize`` (the free camera) and
+        the massless ghost's inertial frame keep the first episode's values.
+        """
+        from h2g_bench.geometry import matrix_to_quat
+
+        m = self.model
+        if self.has_object:
+            b, a = self.obj_body, self.obj_qadr
+            m.body_pos[b], m.body_quat[b] = object_pose[:3, 3], matrix_to_quat(object_pose[:3, :3])
+            for q in (m.qpos0, m.qpos_spring):
+                q[a : a + 3], q[a + 3 : a + 7] = object_pose[:3, 3], matrix_to_quat(object_pose[:3, :3])
+            self._object_pose0 = np.asarray(object_pose, float).copy()
+        if target_pose is not None and self.ghost_mocap >= 0:
+            g = m.body(GHOST_BODY).id
+            m.body_pos[g], m.body_quat[g] = target_pose[:3, 3], matrix_to_quat(target_pose[:3, :3])
+        mujoco.mj_setConst(m, self.data)
+        self.reset()
+
     def reset(self) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
