@@ -1,8 +1,10 @@
-"""Env ``step()`` cost against bare ``mujoco.mj_step`` on the same model and substeps (issue 3).
+"""Env ``step()`` cost against bare ``mujoco.mj_step`` on the same model and substeps (issue 3), and
+the cost of ``reset()`` with and without scene reuse (issue 21).
 
-Prints a table; not a test. Usage: python benchmarks/env_throughput.py [--steps 400] [--dataset DIR]
-Both loops run on one episode's scene, in one process, one after the other, so the ratio is
-meaningful even though absolute timings vary ±20–30 % on these machines.
+Prints tables; not a test. Usage: python benchmarks/env_throughput.py [--steps 400] [--dataset DIR]
+Both step loops run on one episode's scene, in one process, one after the other, so the ratio is
+meaningful even though absolute timings vary ±20–30 % on these machines. ``--repeats N`` repeats the
+whole measurement and reports every run (report the spread, not one figure).
 """
 
 from __future__ import annotations
@@ -21,7 +23,35 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--dataset", default=None)
     ap.add_argument("--suite", default="smoke")
+    ap.add_argument("--repeats", type=int, default=1)
     args = ap.parse_args()
+    for _ in range(args.repeats):
+        step_table(args)
+    reset_table(args)
+
+
+def reset_table(args) -> None:
+    """reset() per episode: every scene compiled afresh (scene_cache=0) against reuse (the default),
+    over the test split's episodes in id order (episodes of one object are neighbours)."""
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.envs.place import SCENE_CACHE, PlaceEnv
+    from h2g_bench.synth.suites import ensure_suite
+
+    ds = Dataset(args.dataset or ensure_suite(args.suite, workers=1))
+    eps = [ds.load(e) for e in ds.episode_ids("test")]
+    print(f"\n{'scene cache':>11s} {'episodes':>8s} {'first of object ms':>19s} {'others ms':>10s}")
+    for cache in (0, SCENE_CACHE):
+        env = PlaceEnv(dataset=ds, scene_cache=cache)
+        first, other, seen = [], [], set()
+        for ep in eps:
+            t = time.perf_counter()
+            env.reset(seed=0, options={"episode": ep})
+            (other if ep.object_id in seen else first).append(1e3 * (time.perf_counter() - t))
+            seen.add(ep.object_id)
+        print(f"{cache:11d} {len(eps):8d} {np.median(first):19.1f} {np.median(other) if other else float('nan'):10.1f}")
+
+
+def step_table(args) -> None:
     import gymnasium as gym
     import mujoco
 

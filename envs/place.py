@@ -36,7 +36,7 @@ from h2g_bench.sim.simulation import Simulation
 
 CONTROL_MODES = ("ee_pose", "joint_pos")
 CLOSED_BELOW = 0.5  # gripper command below this counts as "holding" for the manipulation phase
-SCENE_CACHE_SIZE = 4  # compiled scenes an env keeps (a runner orders nothing, so objects recur out of order)
+SCENE_CACHE = 4  # compiled scenes an env keeps by default (episodes of one object recur out of order)
 
 
 class PlaceEnv(gym.Env):
@@ -45,7 +45,7 @@ class PlaceEnv(gym.Env):
     def __init__(self, dataset: str | Path | Dataset | None = None, split: str = "test",
                  control_mode: str = "ee_pose", arm: str = "auto", render_mode: str | None = None,
                  camera: str = "third_person", max_episode_steps: int = 600,
-                 episodes: list[str] | None = None):
+                 episodes: list[str] | None = None, scene_cache: int = SCENE_CACHE):
         if control_mode not in CONTROL_MODES:
             raise ValueError(f"control_mode must be one of {CONTROL_MODES}, got {control_mode!r}")
         if arm not in (*ARMS, "auto"):
@@ -63,6 +63,7 @@ class PlaceEnv(gym.Env):
         self._dataset: Dataset | None = dataset if isinstance(dataset, Dataset) else None
         self.sim: Simulation | None = None
         self._scenes: dict[str, Simulation] = {}  # compiled scenes by object mesh, least recently used first
+        self.scene_cache = int(scene_cache)  # how many to keep; 0 compiles every reset afresh
         # the episode being scored; private because its target and truth are the answer (methods get
         # info["demo"], a read-only copy without gripper or truth fields)
         self._episode: Episode | None = None
@@ -168,7 +169,7 @@ class PlaceEnv(gym.Env):
         else:
             sim.set_episode_poses(start, end)
         self._scenes[key] = sim  # most recently used last
-        while len(self._scenes) > SCENE_CACHE_SIZE:
+        while self._scenes and len(self._scenes) > self.scene_cache:
             self._scenes.pop(next(iter(self._scenes)))
         self.sim, self._episode = sim, episode
 
