@@ -25,8 +25,9 @@ def main() -> None:
     ap.add_argument("--suite", default="mini")
     ap.add_argument("--split", default="test")
     ap.add_argument("--limit", type=int, default=24)
+    ap.add_argument("--dataset", default=None, help="a dataset folder instead of the suite's cached one")
     args = ap.parse_args()
-    root = ensure_suite(args.suite)
+    root = args.dataset or ensure_suite(args.suite)
     eps = Dataset(root).episode_ids(args.split, include_flagged=False)[: args.limit]
     spec = RunSpec(method=args.method, suite=args.suite, split=args.split, dataset_root=str(root))
     print(f"{'workers':>7s} {'episodes':>8s} {'wall s':>7s} {'eps/s':>6s} {'speed-up':>8s} "

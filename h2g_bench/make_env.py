@@ -3,20 +3,45 @@
 This sits above both the env (which only reads the dataset format) and the generator (which builds
 suites), so that neither imports the other: ``PlaceEnv`` takes a dataset, and this entry point turns
 ``suite=`` into one.
+
+Making an env never generates data in the caller's process (a suite takes minutes to an hour, on a
+process pool that a vector env's workers would each start): a suite that is not cached yet is an
+error at ``gym.make``, naming the command that generates it. A split the dataset lacks is one too.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
+from h2g_bench.data.io import Dataset
 from h2g_bench.envs.place import PlaceEnv
 
 
-def make_place_env(*, dataset: Any = None, suite: str = "mini", **kwargs: Any) -> PlaceEnv:
+def make_place_env(*, dataset: Any = None, suite: str = "mini", data_seed: int = 0, data_revision: int | None = None,
+                   split: str = "test", **kwargs: Any) -> PlaceEnv:
     """The env on ``dataset`` (a folder or a Dataset), else on the cached dataset of ``suite``."""
     if dataset is None:
-        from h2g_bench.synth.suites import ensure_suite
+        dataset = Dataset(cached_suite(suite, data_seed, data_revision))
+    elif not isinstance(dataset, Dataset):
+        dataset = Dataset(dataset)
+    if kwargs.get("episodes") is None and split not in dataset.splits():
+        raise ValueError(f"split '{split}' is not in {dataset.root} (it has: {', '.join(dataset.splits())})")
+    return PlaceEnv(dataset=dataset, split=split, **kwargs)
 
-        dataset = Path(ensure_suite(suite))
-    return PlaceEnv(dataset=dataset, **kwargs)
+
+def cached_suite(suite: str, data_seed: int = 0, data_revision: int | None = None):
+    """The folder of a generated suite; a clear error with the command to run where it is missing."""
+    from h2g_bench.synth.suites import GENERATOR_REVISION, SUITES, generator_config, suite_root
+
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite '{suite}'; known: {', '.join(SUITES)}")
+    revision = GENERATOR_REVISION if data_revision is None else data_revision
+    generator_config(revision)  # an unknown revision is an error here too
+    root = suite_root(suite, data_seed, revision)
+    if not (root / "dataset.json").exists():
+        extra = (f" --data-seed {data_seed}" if data_seed else "") + (
+            f" --data-revision {revision}" if data_revision is not None else "")
+        raise FileNotFoundError(f"the '{suite}' suite is not generated yet ({root}); run\n"
+                                f"  h2g-bench data generate --suite {suite}{extra}\n"
+                                "first (or pass dataset=DIR)")
+    return root

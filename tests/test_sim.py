@@ -267,3 +267,18 @@ def test_a_reused_scene_executes_bit_for_bit_like_a_freshly_compiled_one(smoke):
         for k in ("object_poses", "tcp_poses", "closed"):
             assert np.array_equal(a[k], b[k]), (eid, k)
     assert len(reused._scenes) == 2  # test-000 compiled once for its three episodes
+
+
+def test_making_an_env_never_generates_data_and_fails_early_on_bad_names(smoke, tmp_path, monkeypatch):
+    """gym.make on a suite that is not cached names the command to run (issue 22, item 8), and a split
+    typo fails at make, not at the first reset."""
+    import gymnasium as gym
+
+    monkeypatch.setenv("H2G_BENCH_CACHE", str(tmp_path / "empty-cache"))
+    with pytest.raises(FileNotFoundError, match="h2g-bench data generate --suite mini"):
+        gym.make("H2G-Place-v0", suite="mini")
+    assert not (tmp_path / "empty-cache" / "datasets").exists() or not any((tmp_path / "empty-cache" / "datasets").iterdir())
+    with pytest.raises(ValueError, match="split 'tset' is not in"):
+        gym.make("H2G-Place-v0", dataset=smoke.root, split="tset")
+    with pytest.raises(ValueError, match="unknown suite 'minni'"):
+        gym.make("H2G-Place-v0", suite="minni")
