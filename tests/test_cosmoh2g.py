@@ -93,7 +93,10 @@ def test_tiny_model_overfits_a_handful_of_episodes(smoke, tmp_path):
         # diffusion loss at random noise levels still swings by ±20 % between log points
         assert np.mean(losses[-3:]) < losses[0] / 3, (stage, losses[0], losses[-3:])
     after = _keyframe_error(m, episodes)
-    assert after < 0.04 and after < before / 3, (before, after)  # keypoints within a few cm of the targets
+    # keypoints within a few cm of the targets. float32 training diverges across CPU kernel families:
+    # 1.8 cm on the machine type that set this test, 3.6 cm (from 10.0) on another with the same seed
+    # and 1 or 2 threads alike, so the bound asks for a halving; an untrained model stays near 10 cm.
+    assert after < 0.04 and after < before / 2, (before, after)
 
 
 @pytest.fixture(scope="module")
