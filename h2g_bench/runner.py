@@ -213,11 +213,11 @@ def _stopped_metrics(env: Any, ep: Any, plan: Any) -> dict[str, Any]:
     never ran. A non-finite final pose (a simulator blow-up) is replaced by the last finite one.
     """
     base = env.unwrapped
-    if base.episode_id != ep.id or not base.trajectory()["object_poses"].shape[0]:
+    if base.episode_id != ep.id:
         return _unexecuted_metrics(ep, plan)
     poses = base.trajectory()["object_poses"]
     finite = np.flatnonzero(np.isfinite(poses).all(axis=(1, 2)))
-    if not len(finite):
+    if not len(finite):  # nothing recorded yet, or nothing finite
         return _unexecuted_metrics(ep, plan)
     m = base.episode_metrics(planned_grasp_pose=None if plan is None else plan.grasp_pose,
                              final_object_pose=poses[finite[-1]])
