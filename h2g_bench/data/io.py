@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from h2g_bench.data.hand_codec import decode_hand_points, encode_hand_points
 from h2g_bench.data.ids import check_id, check_manifest_row, resolve_inside
 from h2g_bench.data.schema import (
     FORMAT_VERSION,
@@ -102,8 +103,19 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     return buf.getvalue()
 
 
-def episode_to_arrays(ep: Episode) -> dict[str, np.ndarray]:
+# the stored form of hand_points where an episode carries hand_point_joint (data.hand_codec)
+HAND_OFFSETS, HAND_OFFSET_STEP = "hand_point_offsets", "hand_point_offset_step"
+
+
+def episode_to_arrays(ep: Episode, path: Any = "<memory>") -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = dict(ep.arrays)
+    if "hand_point_joint" in out:
+        points, kp, joint = out.pop("hand_points"), out["hand_keypoints"], out["hand_point_joint"]
+        offsets, step = encode_hand_points(points, kp, joint)
+        if not np.array_equal(decode_hand_points(offsets, kp, joint, step), np.asarray(points, np.float32)):
+            raise DatasetError(path, "hand_points", "not on the grid its compact form stores (an episode with "
+                                                    "hand_point_joint needs data.hand_codec.quantize_hand_points)")
+        out[HAND_OFFSETS], out[HAND_OFFSET_STEP] = offsets, np.array([step])
     out.update({f"truth/{k}": v for k, v in ep.truth.items()})
     out["__attrs__"] = np.array(json.dumps(ep.attrs, sort_keys=True))
     out["__extra__"] = np.array(json.dumps(ep.extra, sort_keys=True))
@@ -113,7 +125,7 @@ def episode_to_arrays(ep: Episode) -> dict[str, np.ndarray]:
 def save_episode(ep: Episode, path: str | os.PathLike) -> str:
     """Validate, write atomically, return the file's sha256."""
     validate_episode(ep, path)
-    data = npz_bytes(episode_to_arrays(ep))
+    data = npz_bytes(episode_to_arrays(ep, path))
     atomic_write_bytes(path, data)
     return hashlib.sha256(data).hexdigest()
 
@@ -148,10 +160,31 @@ def load_episode(path: str | os.PathLike, validate: bool = True, data: bytes | N
         raise DatasetError(path, "__attrs__", "must hold a JSON object")
     truth = {k[len("truth/"):]: v for k, v in raw.items() if k.startswith("truth/")}
     arrays = {k: v for k, v in raw.items() if not k.startswith("truth/")}
+    if HAND_OFFSETS in arrays:
+        _decode_hand(arrays, path)
     ep = Episode(arrays=arrays, truth=truth, attrs=attrs, extra=extra)
     if validate:
         validate_episode(ep, path)
     return ep
+
+
+def _decode_hand(arrays: dict[str, np.ndarray], path: Path) -> None:
+    """Replace the stored int8 offsets by ``hand_points`` (in place), naming what is missing or malformed."""
+    for name in ("hand_keypoints", "hand_point_joint", HAND_OFFSET_STEP):
+        if name not in arrays:
+            raise DatasetError(path, name, f"missing (needed to decode {HAND_OFFSETS})")
+    offsets, kp, joint = arrays.pop(HAND_OFFSETS), arrays["hand_keypoints"], arrays["hand_point_joint"]
+    step = arrays.pop(HAND_OFFSET_STEP)
+    if offsets.dtype != np.int8 or offsets.ndim != 3 or offsets.shape[2] != 3:
+        raise DatasetError(path, HAND_OFFSETS, f"expected int8 of shape (N_h, M_h, 3), got {offsets.dtype} "
+                                               f"{offsets.shape}")
+    if step.shape != (1,) or step.dtype.kind != "f" or not 0 < float(step[0]) < 0.01:
+        raise DatasetError(path, HAND_OFFSET_STEP, f"expected a step in metres in (0, 0.01), got {step!r}")
+    if joint.ndim != 1 or len(joint) != offsets.shape[1] or joint.dtype.kind not in "iu" \
+            or np.any(joint < 0) or np.any(joint >= kp.shape[1]) or kp.shape[0] != offsets.shape[0]:
+        raise DatasetError(path, "hand_point_joint", f"does not index hand_keypoints {kp.shape} for "
+                                                     f"{HAND_OFFSETS} {offsets.shape}")
+    arrays["hand_points"] = decode_hand_points(offsets, kp, joint, float(step[0]))
 
 
 # ----------------------------------------------------------------------------- dataset

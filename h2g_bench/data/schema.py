@@ -74,6 +74,9 @@ FIELDS: dict[str, FieldSpec] = {
     "hand_timestamps": FieldSpec(("N_h",), "f"),
     "hand_points": FieldSpec(("N_h", "M_h", 3), "f"),
     "hand_keypoints": FieldSpec(("N_h", 21, 3), "f"),
+    # the joint each hand point moves with (revision 4 on): the estimator's noise moves skin with its
+    # bone, so the file stores hand_points as int8 offsets from these keypoints (data.hand_codec)
+    "hand_point_joint": FieldSpec(("M_h",), "i", required=False),
     "hand_valid": FieldSpec(("N_h",), "b"),
     "camera_K": FieldSpec((3, 3), "f"),
     "camera_T_world_cam": FieldSpec((4, 4), "f"),
@@ -276,5 +279,8 @@ def validate_episode(ep: Episode, path: Any = "<memory>") -> dict[str, int]:
         raise DatasetError(path, "hand_release_index", "must come after hand_grasp_index")
     if np.any(ep.arrays["object_track_ids"] < 0) or np.any(ep.arrays["object_track_ids"] >= dims["M_o"]):
         raise DatasetError(path, "object_track_ids", "index outside object_points")
+    joint = ep.arrays.get("hand_point_joint")
+    if joint is not None and (np.any(joint < 0) or np.any(joint >= NUM_HAND_JOINTS)):
+        raise DatasetError(path, "hand_point_joint", f"index outside the {NUM_HAND_JOINTS} hand keypoints")
     return dims
 

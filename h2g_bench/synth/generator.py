@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from h2g_bench.data.hand_codec import quantize_hand_points
 from h2g_bench.data.schema import Episode
 from h2g_bench.geometry import (
     axis_angle_to_matrix,
@@ -155,6 +156,10 @@ class GeneratorConfig:
     # millimetres of depth noise) lose nothing at float16's 0.5 px / 1 mm steps, and the evaluation
     # splits then fit the ≤ 80 MB a committed eval pack may take. Revisions 2, 3: float32.
     compact_tracks: bool = False
+    # Store the observed hand surface as int8 offsets from the joint each point moves with
+    # (data.hand_codec; revision 4): the same precision as float16 world coordinates in half the bytes,
+    # since the hand was two thirds of an episode file. Revisions 2, 3: float16 points.
+    compact_hand: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in (("flip_face", ("random", "fitting")), ("validation_replay", ("seed0", "as_run")),
@@ -710,6 +715,12 @@ def _observe(obj: ObjectAsset, human: _HumanDemo, hand: HandModel, task: _Task, 
     obs_pts, obs_kp, valid = observe_hand(human.points, human.keypoints, point_joint, human.wrist, occl, T_wc,
                                           np.random.default_rng(derive_seed(seed, "estimator")),
                                           EstimatorNoise(), scale_ratio)
+    obs_kp = obs_kp.astype(np.float32)
+    hand_fields = {"hand_points": obs_pts.astype(np.float16)}
+    if cfg.compact_hand:  # the points as the file stores them, so the contact maps read what methods will
+        point_joint = point_joint.astype(np.int8)
+        obs_pts = quantize_hand_points(obs_pts, obs_kp, point_joint)
+        hand_fields = {"hand_points": obs_pts, "hand_point_joint": point_joint}
     track_ids = np.sort(np.random.default_rng(derive_seed(seed, "tracks")).choice(
         len(obj.points), cfg.track_points, replace=False))
     tracks, vis = track_points(obj.points, obj.normals, track_ids, human.object_poses, human.points, K, T_wc,
@@ -724,8 +735,8 @@ def _observe(obj: ObjectAsset, human: _HumanDemo, hand: HandModel, task: _Task, 
     return {
         "object_pose_start": O1,
         "object_pose_end": O2,
-        "hand_points": obs_pts.astype(np.float16),
-        "hand_keypoints": obs_kp.astype(np.float32),
+        **hand_fields,
+        "hand_keypoints": obs_kp,
         "hand_valid": valid,
         "camera_K": K,
         "camera_T_world_cam": T_wc,

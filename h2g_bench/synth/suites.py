@@ -83,7 +83,8 @@ REVISIONS: dict[int, GeneratorConfig] = {
 #    with a gap at x ≥ 0.43 m between the arms; revision 3 used x 0.36–0.54, y ±0.26), so the
 #    success radius (0.07 m) is at most half of any displacement; the validation replays each take as
 #    a default `run --method oracle` will. The Demo's object poses are a pose tracker's reports (the
-#    truth under truth/*); 256 tracks carry the depth camera's readings, stored as float16. Flips
+#    truth under truth/*); 256 tracks carry the depth camera's readings, stored as float16, and the
+#    observed hand is stored as int8 offsets from its joints (data.hand_codec). Flips
 #    (hand-first synthesis is measured but not adopted: docs/data.md) are still to come.
 #    Measured on revision 3 (the 8 evaluation objects test-000…007, 64 cases,
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
@@ -92,7 +93,7 @@ REVISIONS: dict[int, GeneratorConfig] = {
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
     4: replace(REVISIONS[3], workspace_x=(0.24, 0.52), workspace_y=(-0.50, 0.50), displacement_range=(0.15, 0.30),
                min_displacement=0.14, validation_replay="as_run", object_pose_observation="tracked",
-               track_points=256, track_depth=True, compact_tracks=True),
+               track_points=256, track_depth=True, compact_tracks=True, compact_hand=True),
 }
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
