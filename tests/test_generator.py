@@ -404,3 +404,40 @@ def test_a_placement_pairs_the_hand_and_the_umi_only_within_the_imitation_bound(
             T = a.grasp.T_obj_tcp
             assert np.allclose(T[:3, :3] @ a.offset + T[:3, 3], a.contact_obj)
     assert "" in seen  # at least one of the 12 grasps pairs under the loose bound
+
+
+def test_an_imitating_grasp_lies_within_the_offset_and_turn_of_the_fitted_one_and_is_usable_at_the_start():
+    from h2g_bench.geometry import FLIP_Z, geodesic_angle
+    from h2g_bench.grasping import table_feasible_grasps
+    from h2g_bench.synth.generator import imitating_grasp
+
+    obj = _toy_asset()
+    O1 = obj.resting_pose(0, 0.4, (0.40, 0.10))
+    usable = table_feasible_grasps(O1, obj.grasps)
+    fitted = usable[0]
+    # a hand centre 6 mm off the fitted grasp's TCP, across its jaws: the kind of take revision 3 rejects
+    centre = fitted.T_obj_tcp[:3, 3] + 0.006 * fitted.T_obj_tcp[:3, 1]
+    found = 0
+    for max_deg in (10.0, 20.0, 45.0):
+        g = imitating_grasp(obj, O1, centre, fitted, 0.008, max_deg)
+        if g is None:
+            continue
+        found += 1
+        assert np.linalg.norm(g.T_obj_tcp[:3, 3] - centre) <= 0.008
+        R = fitted.T_obj_tcp[:3, :3]
+        turn = min(geodesic_angle(g.T_obj_tcp[:3, :3], R), geodesic_angle(g.T_obj_tcp[:3, :3], R @ FLIP_Z))
+        assert np.degrees(turn) <= max_deg + 1e-9
+        assert any(np.array_equal(g.T_obj_tcp, u.T_obj_tcp) for u in usable)  # a grasp usable at the start
+    assert found  # the fitted grasp itself (6 mm away, 0° turn) qualifies at the least
+    # the nearest of those within both bounds (checked one by one), and none where none is that near
+    R = fitted.T_obj_tcp[:3, :3]
+
+    def within(u, max_deg):
+        turn = min(geodesic_angle(u.T_obj_tcp[:3, :3], R), geodesic_angle(u.T_obj_tcp[:3, :3], R @ FLIP_Z))
+        return np.degrees(turn) <= max_deg and np.linalg.norm(u.T_obj_tcp[:3, 3] - centre) <= 0.008
+
+    best = min((u for u in usable if within(u, 45.0)), key=lambda u: np.linalg.norm(u.T_obj_tcp[:3, 3] - centre))
+    np.testing.assert_array_equal(imitating_grasp(obj, O1, centre, fitted, 0.008, 45.0).T_obj_tcp, best.T_obj_tcp)
+    assert imitating_grasp(obj, O1, centre + 0.5, fitted, 0.008, 45.0) is None
+    with pytest.raises(ValueError, match="imitation_regrasp_deg"):
+        GeneratorConfig(imitation_regrasp_deg=-1.0)

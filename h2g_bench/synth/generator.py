@@ -37,6 +37,7 @@ import trimesh
 from h2g_bench.data.hand_codec import quantize_hand_points
 from h2g_bench.data.schema import Episode
 from h2g_bench.geometry import (
+    FLIP_Z,
     axis_angle_to_matrix,
     geodesic_angle,
     interpolate_pose,
@@ -160,6 +161,15 @@ class GeneratorConfig:
     # (data.hand_codec; revision 4): the same precision as float16 world coordinates in half the bytes,
     # since the hand was two thirds of an episode file. Revisions 2, 3: float16 points.
     compact_hand: bool = False
+    # The UMI operator imitating where the hand held, not only the grasp the hand was fitted onto
+    # (an experiment): when the hand's contact centre lies beyond max_centre_offset of that grasp (the fate
+    # of ~85 % of the hand fits that hold, benchmarks/generation_funnel.py), another sampled antipodal
+    # grasp usable at the start pose is taken if its TCP lies within max_centre_offset of the hand's
+    # contact centre and its jaws within this many degrees of the fitted grasp's (either way round,
+    # the jaws being symmetric). 0 (revisions 2, 3, and the draft): the take is rejected instead.
+    # Measured, not adopted (docs/data.md): at 20° it cuts CPU per kept episode 1.2–1.4×, but the
+    # centres it accepts lie near the bound and the pair similarity drops ~0.002, away from the paper's.
+    imitation_regrasp_deg: float = 0.0
 
     def __post_init__(self) -> None:
         for name, allowed in (("flip_face", ("random", "fitting")), ("validation_replay", ("seed0", "as_run")),
@@ -168,6 +178,8 @@ class GeneratorConfig:
                               ("flip_grasps", ("fit", "hand_first"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
+        if not 0.0 <= self.imitation_regrasp_deg <= 180.0:
+            raise ValueError(f"GeneratorConfig.imitation_regrasp_deg must lie in [0, 180], not {self.imitation_regrasp_deg}")
         lo, hi = self.displacement_range
         if not 0 < lo <= hi or (self.min_displacement > 0 and lo < self.min_displacement):
             raise ValueError(f"GeneratorConfig.displacement_range {self.displacement_range} must be increasing, "
@@ -395,7 +407,29 @@ def place_demonstration_grasp(obj: ObjectAsset, hand: HandModel, grasp: Grasp, O
     # the operator's imitation is only as close as the two grasps' centres: pairs whose
     # centres differ by more than this cannot pass the similarity filter, so stop early
     failure = "" if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset else "centre offset"
+    if failure and cfg.imitation_regrasp_deg > 0:
+        near = imitating_grasp(obj, O1, c_obj, grasp, cfg.max_centre_offset, cfg.imitation_regrasp_deg)
+        if near is not None:
+            grasp, failure = near, ""
+            offset = grasp.T_obj_tcp[:3, :3].T @ (c_obj - grasp.T_obj_tcp[:3, 3])
     return Placement(failure, hg, grasp, c_obj, offset)
+
+
+def imitating_grasp(obj: ObjectAsset, O1: np.ndarray, centre: np.ndarray, fitted: Grasp, max_offset: float,
+                    max_deg: float) -> Grasp | None:
+    """The sampled antipodal grasp usable at ``O1`` whose TCP lies nearest the hand's contact ``centre``
+    (object frame), within ``max_offset`` of it and with its jaws within ``max_deg`` of ``fitted``'s
+    (or of its 180° turn about the approach); None if there is none. Every candidate passed the same
+    friction-cone and collision checks as the grasp the hand was fitted onto (``sample_antipodal``)."""
+    usable = table_feasible_grasps(O1, obj.grasps)
+    if not usable:
+        return None
+    T = np.stack([g.T_obj_tcp for g in usable])
+    dist = np.linalg.norm(T[:, :3, 3] - centre, axis=1)
+    R = fitted.T_obj_tcp[:3, :3]
+    turn = np.minimum(geodesic_angle(T[:, :3, :3], R), geodesic_angle(T[:, :3, :3], R @ FLIP_Z))
+    ok = np.flatnonzero((dist <= max_offset) & (turn <= np.radians(max_deg)))
+    return usable[int(ok[np.argmin(dist[ok])])] if len(ok) else None
 
 
 def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: np.random.Generator,
