@@ -127,3 +127,14 @@ def test_a_larger_hand_gets_a_coarser_step_never_clipped_offsets():
         q = quantize_hand_points(back, kp, joint)
         np.testing.assert_array_equal(q, back)
         assert offset_step(back - kp[:, joint]) == step
+
+
+def test_keypoints_that_cannot_decode_the_hand_are_a_dataset_error(pair, tmp_path):
+    _plain, compact = pair
+    save_episode(compact, tmp_path / "c.npz")
+    with np.load(tmp_path / "c.npz") as z:
+        members = {k: z[k] for k in z.files}
+    members["hand_keypoints"] = members["hand_keypoints"][:-1]  # one frame short of the offsets
+    (tmp_path / "broken.npz").write_bytes(npz_bytes(members))
+    with pytest.raises(DatasetError, match="hand_keypoints"):
+        load_episode(tmp_path / "broken.npz")

@@ -180,8 +180,11 @@ def _decode_hand(arrays: dict[str, np.ndarray], path: Path) -> None:
                                                f"{offsets.shape}")
     if step.shape != (1,) or step.dtype.kind != "f" or not 0 < float(step[0]) < 0.01:
         raise DatasetError(path, HAND_OFFSET_STEP, f"expected a step in metres in (0, 0.01), got {step!r}")
+    if kp.ndim != 3 or kp.shape[0] != offsets.shape[0]:
+        raise DatasetError(path, "hand_keypoints", f"expected (N_h, 21, 3) beside {HAND_OFFSETS} {offsets.shape}, "
+                                                   f"got {kp.shape}")
     if joint.ndim != 1 or len(joint) != offsets.shape[1] or joint.dtype.kind not in "iu" \
-            or np.any(joint < 0) or np.any(joint >= kp.shape[1]) or kp.shape[0] != offsets.shape[0]:
+            or np.any(joint < 0) or np.any(joint >= kp.shape[1]):
         raise DatasetError(path, "hand_point_joint", f"does not index hand_keypoints {kp.shape} for "
                                                      f"{HAND_OFFSETS} {offsets.shape}")
     arrays["hand_points"] = decode_hand_points(offsets, kp, joint, float(step[0]))
