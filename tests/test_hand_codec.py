@@ -138,3 +138,21 @@ def test_keypoints_that_cannot_decode_the_hand_are_a_dataset_error(pair, tmp_pat
     (tmp_path / "broken.npz").write_bytes(npz_bytes(members))
     with pytest.raises(DatasetError, match="hand_keypoints"):
         load_episode(tmp_path / "broken.npz")
+
+
+def test_points_just_past_a_step_boundary_are_quantised_to_a_grid_that_saving_keeps():
+    """Found by generating draft 4's mini: the largest offset just above 3 × 127 grid steps takes the
+    1 mm step, and rounded to it the largest offset (95 steps) fits the 0.75 mm step, which saving then
+    chose, so the episode's points were no longer on the grid it stored."""
+    rng = np.random.default_rng(1)
+    kp = rng.normal(size=(2, 21, 3)).astype(np.float32)
+    joint = rng.integers(0, 21, 40).astype(np.int8)
+    d = rng.uniform(-0.02, 0.02, (2, 40, 3)).astype(np.float32)
+    d[0, 0, 0] = 127 * 3 * GRID_STEP_M * 1.001
+    pts = kp[:, joint] + d
+    assert offset_step(pts - kp[:, joint]) == pytest.approx(4 * GRID_STEP_M)
+    q = quantize_hand_points(pts, kp, joint)
+    offsets, step = encode_hand_points(q, kp, joint)
+    np.testing.assert_array_equal(decode_hand_points(offsets, kp, joint, step), q)  # saving keeps it, bit for bit
+    np.testing.assert_array_equal(quantize_hand_points(q, kp, joint), q)
+    assert np.abs(q - pts).max() <= 4 * GRID_STEP_M  # at most half a step per round, two rounds here

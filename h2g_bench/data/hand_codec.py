@@ -48,6 +48,18 @@ def decode_hand_points(offsets: np.ndarray, keypoints: np.ndarray, joint: np.nda
 
 
 def quantize_hand_points(points: np.ndarray, keypoints: np.ndarray, joint: np.ndarray) -> np.ndarray:
-    """``points`` moved onto the stored grid: what saving and loading them gives back."""
-    offsets, step = encode_hand_points(points, keypoints, joint)
-    return decode_hand_points(offsets, keypoints, joint, step)
+    """``points`` moved onto the stored grid: what saving and loading them gives back.
+
+    Rounding onto a coarser step can pull the largest offset back under the boundary that made the
+    step coarser (an offset of 1.001 × 127 × 3 steps of 0.25 mm takes the 1 mm grid, on which the
+    largest rounds to 95 steps, which fit the 0.75 mm one), and saving would then pick the finer step
+    and move the points again. So this repeats until saving would keep the step; the step only ever falls, so
+    that takes at most a few rounds, each moving a point by at most half a step.
+    """
+    q = np.asarray(points, np.float32)
+    for _ in range(_INT8_MAX):
+        offsets, step = encode_hand_points(q, keypoints, joint)
+        q = decode_hand_points(offsets, keypoints, joint, step)
+        if offset_step(q - np.asarray(keypoints, np.float32)[:, joint]) == step:
+            return q
+    raise AssertionError("the hand's quantisation step did not settle")  # the step falls each round: unreachable
