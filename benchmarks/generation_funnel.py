@@ -70,6 +70,7 @@ def main() -> None:
     try:
         for kind in a.kinds:
             outcomes: collections.Counter[str] = collections.Counter()
+            planned_by_object: dict[str, int] = {}
             rec.placements.clear()
             t0 = time.perf_counter()
             for u, asset in assets:
@@ -81,12 +82,16 @@ def main() -> None:
                     try:
                         task = gen._plan_task(asset, hand, kind, mass, rng, cfg)
                         outcomes[f"planned: {task.kind}"] += 1
+                        if task.kind == kind:
+                            planned_by_object[u.object_id] = planned_by_object.get(u.object_id, 0) + 1
                     except gen.Rejected as e:
                         outcomes[str(e)] += 1
             n = sum(outcomes.values())
             print(f"\nrequested {kind}: {n} tasks, {time.perf_counter() - t0:.0f} s")
             for reason, c in outcomes.most_common():
                 print(f"  {100 * c / n:5.1f} %  {c:5d}  {reason}")
+            print(f"  planned as {kind}, by object (of {a.tasks}): "
+                  + ", ".join(f"{u.object_id} {planned_by_object.get(u.object_id, 0)}" for u, _ in assets))
             _placement_table(rec.placements)
     finally:
         gen.place_demonstration_grasp = rec._inner

@@ -127,11 +127,25 @@ class GeneratorConfig:
     # How many takes of a slot ask for the slot's own motion (slot_motion) before later takes draw
     # their own. 0 (revisions 2, 3): every take draws, so a failed flip was redrawn as any motion, and
     # as flips fail most the kept flips fell to 12.8 % of training episodes against 40 % asked for.
-    # >0 (for experiments: no listed revision uses it): a demonstrator asked to flip tries the flip
-    # again. Measured, and why it is off: with every take fixed, mini's evaluation objects test-001
-    # and test-005 were replaced 5 times and kept 2 and 3 of 8 cases; with 3 takes, 8 evaluation
-    # objects kept 5 flips instead of 4 at +33 % CPU per episode and left one case empty.
+    # >0: a demonstrator asked to flip tries the flip again. With fitted flips (flip_grasps="fit") it did
+    # not pay: with every take fixed, mini's evaluation objects test-001 and test-005 were replaced 5
+    # times and kept 2 and 3 of 8 cases; with 3 takes, 8 evaluation objects kept 5 flips instead of 4 at
+    # +33 % CPU per episode and left one case empty. With placed flips, which plan 1 try in 8 on those
+    # objects, 4 takes (draft revision 4) keep 34 % flips on them at less CPU than fitted flips without.
     slot_motion_takes: int = 0
+    # Where a slot asks for its motion (slot_motion_takes > 0), the share of flips asked of an object that
+    # can be flipped (ObjectAsset.can_flip at flip_min_tilt_deg), the other motions keeping motion_mix's
+    # proportions; an object that cannot is asked only for the other motions. 0 (revisions 2, 3):
+    # motion_mix for every object. Why (draft revision 4: 0.6): a third of the objects have no two resting
+    # faces 45° apart that one UMI grasp holds across (one face, or no grasp usable at two), so
+    # motion_mix's 40 % of flips can only be met on the others (0.40 / 0.65 of mini's evaluation cases),
+    # as a collector designs flip tasks for the objects that can be flipped.
+    flip_capable_share: float = 0.0
+    # A flip tips the object at least this far (ObjectAsset.tilt_deg) with flip_grasps="placed". 0 (as
+    # revisions 2, 3 have it): any other resting face, including neighbours of a rounded object a few
+    # degrees apart (on the draft's mini, 22 of 229 flips turned the object less than 40°). 45 (draft 4):
+    # a vertical flip, as the paper has it.
+    flip_min_tilt_deg: float = 0.0
     # How the physical validation replays a take: "seed0" (revisions 2, 3: executor seed 0) or
     # "as_run" (as a default `h2g-bench run --method oracle` will: the episode's executor seed, which
     # drives the IK's random restarts, and the runner's plan check). Only "as_run" guarantees that the
@@ -139,8 +153,11 @@ class GeneratorConfig:
     validation_replay: str = "seed0"
     # How a flip's grasp is found. "fit" (revisions 2, 3): a table-feasible antipodal grasp first, the
     # demonstrator's hand fitted onto it. "hand_first": the hand across the axis the object tips about,
-    # the UMI grasp derived from its contacts (synth.hand_first).
+    # the UMI grasp derived from its contacts (synth.hand_first). "placed": a face some start grasp still
+    # fits, the hand placed directly on such a grasp and re-aimed onto its region, the UMI imitating
+    # the hand (_placed_flip, hand_first.placed_hold).
     flip_grasps: str = "fit"
+    flip_grasp_tries: int = 6  # with flip_grasps="placed": grasps usable at both faces tried per start pose
     end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
     # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see fit_hand)
     hand_fit_jacobian: str = "numeric"
@@ -175,9 +192,13 @@ class GeneratorConfig:
         for name, allowed in (("flip_face", ("random", "fitting")), ("validation_replay", ("seed0", "as_run")),
                               ("hand_fit_jacobian", JACOBIANS),
                               ("object_pose_observation", ("exact", "tracked")),
-                              ("flip_grasps", ("fit", "hand_first"))):
+                              ("flip_grasps", ("fit", "hand_first", "placed"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
+        if not 0.0 <= self.flip_capable_share < 1.0:
+            raise ValueError(f"GeneratorConfig.flip_capable_share must lie in [0, 1), not {self.flip_capable_share}")
+        if self.flip_grasp_tries < 1:
+            raise ValueError(f"GeneratorConfig.flip_grasp_tries must be at least 1, not {self.flip_grasp_tries}")
         if not 0.0 <= self.imitation_regrasp_deg <= 180.0:
             raise ValueError(f"GeneratorConfig.imitation_regrasp_deg must lie in [0, 180], not {self.imitation_regrasp_deg}")
         lo, hi = self.displacement_range
@@ -237,6 +258,28 @@ class ObjectAsset:
         grasps = sample_antipodal(mesh, rng, sdf=sdf, n_points=160, n_approach=16)
         return cls(object_id, category, family, mesh, sdf, pts, normals, stable,
                    p / p.sum(), grasps)
+
+    def tilt_deg(self, k: int, j: int) -> float:
+        """How far the object tips between resting faces ``k`` and ``j``: the angle between the world's
+        up, seen in the object's frame, at the two (a turn about the vertical does not count)."""
+        u, v = self.stable[k].T[:, 2], self.stable[j].T[:, 2]
+        return float(np.degrees(np.arccos(np.clip(u @ v, -1.0, 1.0))))
+
+    def flip_partners(self, min_tilt_deg: float = 0.0) -> dict[int, list[int]]:
+        """Per resting face, the other faces, tipped at least ``min_tilt_deg`` from it, that some grasp is
+        usable at together with it: where a flip from that face can land holding one grasp throughout
+        (table feasibility depends on the face alone, :func:`grasps_fitting_face`). Cached per tilt."""
+        cache = self.__dict__.setdefault("_flip_partners", {})
+        if min_tilt_deg not in cache:
+            usable = [{id(g) for g in grasps_fitting_face(self, self.grasps, k)} for k in range(len(self.stable))]
+            cache[min_tilt_deg] = {k: [j for j in range(len(self.stable)) if j != k and usable[k] & usable[j]
+                                       and self.tilt_deg(k, j) >= min_tilt_deg] for k in range(len(self.stable))}
+        return cache[min_tilt_deg]
+
+    def can_flip(self, min_tilt_deg: float = 0.0) -> bool:
+        """Whether any two resting faces, tipped at least that far apart, share a usable grasp: an object
+        without such a pair cannot be flipped with the UMI."""
+        return any(self.flip_partners(min_tilt_deg).values())
 
     def resting_pose(self, k: int, yaw: float, xy: tuple[float, float]) -> np.ndarray:
         R = rot_z(yaw) @ self.stable[k]
@@ -441,11 +484,19 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
     ``flip_grasps="hand_first"`` :func:`_hand_first_flip`), then the motion (:func:`_plan_motion`).
     """
     # -- start pose and grasp ------------------------------------------------------------
-    k1 = int(rng.choice(len(obj.stable), p=obj.stable_prob))
+    # a placed flip starts on a face it can be flipped from (where some but not all faces can)
+    partners = obj.flip_partners(cfg.flip_min_tilt_deg) if cfg.flip_grasps == "placed" and kind == "flip" else {}
+    starts = [k for k in partners if partners[k]]
+    if 0 < len(starts) < len(obj.stable):
+        k1 = starts[int(rng.choice(len(starts), p=obj.stable_prob[starts] / obj.stable_prob[starts].sum()))]
+    else:
+        k1 = int(rng.choice(len(obj.stable), p=obj.stable_prob))
     xy1 = (rng.uniform(*cfg.workspace_x), rng.uniform(*cfg.workspace_y))
     O1 = obj.resting_pose(k1, rng.uniform(0, 2 * np.pi), xy1)
     if cfg.flip_grasps == "hand_first" and kind == "flip" and len(obj.stable) > 1:
         k2_flip, arm, hg, grasp, c_obj = _hand_first_flip(obj, hand, k1, O1, mass, rng, cfg)
+    elif cfg.flip_grasps == "placed" and kind == "flip" and len(obj.stable) > 1:
+        k2_flip, arm, hg, grasp, c_obj = _placed_flip(obj, hand, k1, O1, mass, rng, cfg)
     else:
         k2_flip, arm, hg, grasp, c_obj = _fitted_start_grasp(obj, hand, kind, mass, rng, cfg, k1, O1)
     W1 = O1 @ grasp.T_obj_tcp
@@ -491,20 +542,20 @@ def _hand_first_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray,
     the target face first (one whose tipping axis the jaws can span, where there is one), then the
     hand along the axis the object tips about, the UMI grasp from the hand's contacts; usable at both
     faces and reached by an arm."""
-    from h2g_bench.synth.hand_first import hand_first_flip_grasp, tipping_axis
+    from h2g_bench.synth.hand_first import flip_axes, hand_first_flip_grasp
 
     others = [k for k in range(len(obj.stable)) if k != k1]
     # faces reached by tipping about an axis along which the UMI's jaws can span the object
-    spannable = [k for k in others if np.ptp(obj.points @ tipping_axis(obj.stable[k1], obj.stable[k])) <=
-                 UMI.max_width - 0.004]
-    others = spannable or others
+    axes = {k: flip_axes(obj.points, obj.stable[k1], obj.stable[k], UMI.max_width - 0.004) for k in others}
+    others = [k for k in others if axes[k]] or others
     p = obj.stable_prob[others] / obj.stable_prob[others].sum()
     k2 = int(others[int(rng.choice(len(others), p=p))])
     gtype = choose_grasp_type(float(np.median([g.width for g in obj.grasps])), mass, rng)
     arm = "left" if O1[1, 3] >= 0 else "right"
     why = "no try"
     for _ in range(3):
-        hg, grasp, c_obj, why = hand_first_flip_grasp(obj, hand, gtype, obj.stable[k1], obj.stable[k2], rng)
+        hg, grasp, c_obj, why = hand_first_flip_grasp(obj, hand, gtype, obj.stable[k1], obj.stable[k2], rng,
+                                                       axes=axes[k2] or None)
         if hg is None:
             continue
         at_start = table_feasible_grasps(O1, [grasp])
@@ -521,6 +572,49 @@ def _hand_first_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray,
                 return k2, a, hg, grasp, c_obj
         why = "no arm reaches the hold at the start pose"
     raise Rejected(f"hand-first flip: {why}")
+
+
+def _placed_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray, mass: float,
+                 rng: np.random.Generator, cfg: GeneratorConfig):
+    """:func:`_fitted_start_grasp` for a flip with ``flip_grasps="placed"``: the target face first, by
+    resting probability among the faces that some grasp usable at the start still fits after the flip;
+    then, for up to ``cfg.flip_grasp_tries`` of those grasps, the demonstrator's hand placed on it and
+    re-aimed onto its region, and the UMI imitating the hand (:func:`~h2g_bench.synth.hand_first.placed_hold`);
+    kept when the pair is within the centre bound, usable at both faces and reached by an arm."""
+    from h2g_bench.synth.hand_first import placed_hold
+
+    at_start = table_feasible_grasps(O1, obj.grasps)
+    if not at_start:
+        raise Rejected("no grasp approachable from above or the side at the start pose")
+    others = [k for k in range(len(obj.stable)) if k != k1 and obj.tilt_deg(k1, k) >= cfg.flip_min_tilt_deg]
+    fits = {k: grasps_fitting_face(obj, at_start, k) for k in others}
+    others = [k for k in others if fits[k]]
+    if not others:
+        raise Rejected("no grasp usable at both the start and the flipped pose")
+    p = obj.stable_prob[others] / obj.stable_prob[others].sum()
+    k2 = int(others[int(rng.choice(len(others), p=p))])
+    arm = "left" if O1[1, 3] >= 0 else "right"
+    why = "no try"
+    for gi in rng.permutation(len(fits[k2]))[: cfg.flip_grasp_tries]:
+        base = fits[k2][gi]
+        hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
+                                            cfg.max_centre_offset)
+        if hg is None:
+            continue
+        at = table_feasible_grasps(O1, [grasp])
+        if not at or not grasps_fitting_face(obj, at, k2):
+            why = "the hold does not clear the table at both faces"
+            continue
+        grasp = at[0]
+        if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
+            why = "centre offset"
+            continue
+        W = O1 @ grasp.T_obj_tcp
+        for a in (arm, *[x for x in ARMS if x != arm]):
+            if _reachable(a, [W, _pregrasp(W)], rng):
+                return k2, a, hg, grasp, c_obj
+        why = "no arm reaches the hold at the start pose"
+    raise Rejected(f"placed flip: {why}")
 
 
 def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: GeneratorConfig, k1: int,
@@ -587,10 +681,24 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
 
 
 
-def draw_motion(cfg: GeneratorConfig, rng: np.random.Generator) -> str:
-    """A motion kind in the proportions of ``cfg.motion_mix``."""
-    kinds = list(cfg.motion_mix)
-    return kinds[int(rng.choice(len(kinds), p=np.array([cfg.motion_mix[k] for k in kinds])))]
+def draw_motion(cfg: GeneratorConfig, rng: np.random.Generator, mix: dict[str, float] | None = None) -> str:
+    """A motion kind in the proportions of ``mix`` (default ``cfg.motion_mix``)."""
+    if mix is None:  # as revisions 2, 3 draw (their bytes depend on it)
+        kinds = list(cfg.motion_mix)
+        return kinds[int(rng.choice(len(kinds), p=np.array([cfg.motion_mix[k] for k in kinds])))]
+    kinds = list(mix)
+    p = np.array([mix[k] for k in kinds], float)
+    return kinds[int(rng.choice(len(kinds), p=p / p.sum()))]
+
+
+def capable_mix(cfg: GeneratorConfig, can_flip: bool) -> dict[str, float]:
+    """The motion mix a slot of an object asks from (``cfg.flip_capable_share``): flips at that share
+    where the object can be flipped, none where it cannot, the other motions in ``cfg.motion_mix``'s
+    proportions."""
+    others = {k: v for k, v in cfg.motion_mix.items() if k != "flip"}
+    total = sum(others.values())
+    share = cfg.flip_capable_share if can_flip else 0.0
+    return {"flip": share, **{k: (1.0 - share) * v / total for k, v in others.items()}}
 
 
 def generate_episode(obj: ObjectAsset, demo: Demonstrator, viewpoint: str, episode_id: str, seed: int,

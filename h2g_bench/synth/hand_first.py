@@ -23,6 +23,16 @@ hand keeps the same hold through the turn. This module does that:
 
 The generator then applies its usual checks (table clearance at both faces, reach, the hand–UMI
 centre bound, the oracle's physical validation), so every kept flip is still physically validated.
+
+Most objects are longer than the UMI's 83 mm opening along the axis they tip about, so such holds
+rarely exist. **Placed holds** (:func:`placed_hold`, ``flip_grasps="placed"``, draft revision 4) start
+instead from the sampled antipodal grasps that are usable at both faces (any closing axis), and put
+the hand on one directly, as steps 2 and 3 do: the pre-shape on the grasp's centre with the thumb on
+one jaw's side and the palm along its approach, closed to contact, then re-aimed by how far its
+contact centre landed from the grasp centre. This replaces fitting the hand by optimisation onto the
+grasp's two contacts (``grasp_synthesis.fit_hand``), which holds on the few grasps a flip leaves far
+less often (``benchmarks/generation_funnel.py``, draft 4's test objects: 0 of 96 flips planned by the
+fit, 12 placed).
 """
 
 from __future__ import annotations
@@ -54,6 +64,29 @@ def tipping_axis(R_start: np.ndarray, R_end: np.ndarray) -> np.ndarray:
     if np.linalg.norm(a) < 1e-6:  # opposite faces (a 180° flip): any axis horizontal at the start
         a = np.cross(u1, [1.0, 0.0, 0.0] if abs(u1[0]) < 0.9 else [0.0, 1.0, 0.0])
     return normalize(a)
+
+
+def flip_axes(points: np.ndarray, R_start: np.ndarray, R_end: np.ndarray, max_span: float,
+              n: int = 36) -> list[np.ndarray]:
+    """The axes (object frame, unit) the object may tip about from one face onto the other whose span
+    over ``points`` the jaws can close across (≤ ``max_span``), narrowest first.
+
+    Between adjacent faces the axis is fixed (:func:`tipping_axis`). Between opposite faces (a 180°
+    turn over) every direction horizontal at the start serves, so these are tried at ``n`` angles: a
+    person turns a box over about its short side, not about whichever axis comes first. An empty list
+    means no hold across the tipping axis fits the UMI's opening.
+    """
+    up = np.array([0.0, 0.0, 1.0])
+    u1, u2 = R_start.T @ up, R_end.T @ up
+    if np.linalg.norm(np.cross(u1, u2)) >= 1e-6:
+        axes = [tipping_axis(R_start, R_end)]
+    else:
+        ref = normalize(np.cross(u1, [1.0, 0.0, 0.0] if abs(u1[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        phi = np.linspace(0, np.pi, n, endpoint=False)  # an axis and its opposite are the same hold
+        axes = list(np.cos(phi)[:, None] * ref + np.sin(phi)[:, None] * np.cross(u1, ref))
+    spans = [float(np.ptp(points @ a)) for a in axes]
+    order = np.argsort(spans, kind="stable")
+    return [axes[i] for i in order if spans[i] <= max_span]
 
 
 def _chord(obj_mesh, centre: np.ndarray, x: np.ndarray, reach: float = 0.3):
@@ -111,11 +144,15 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
 
 
 def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
-               x: np.ndarray, z: np.ndarray) -> tuple[HandGrasp | None, str]:
+               x: np.ndarray, z: np.ndarray, spread: float = 0.0) -> tuple[HandGrasp | None, str]:
     """The pre-shaped hand with its grip centre on ``aim``, thumb→fingers along ``x``, palm facing
     along ``z`` (object frame), backed off until clear and closed to contact; (hand grasp, "") or
-    (None, why not)."""
+    (None, why not). ``spread`` > 0 opens the thumb and the opposing fingers that fraction wider than
+    the pre-shape first, as a hand opens wider for a wide object."""
     pose0 = open_pose(grasp_type)
+    if spread > 0:
+        act = ("thumb", *GRASP_TYPES[grasp_type]["opposing"])
+        pose0 = HandPose({f: close_toward(pose0, f, -spread) if f in act else pose0.angles[f] for f in FINGER_ORDER})
     centre_h, axis_h = _opposition(hand, pose0, grasp_type)
     palm_h = np.array([0.0, 0.0, -1.0])  # the palm faces −z of the hand frame
     b_h = normalize(palm_h - np.dot(palm_h, axis_h) * axis_h)
@@ -132,14 +169,21 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
         return None, "the open hand cannot clear the object"
     opp = GRASP_TYPES[grasp_type]["opposing"]
     angles = dict(pose0.angles)
+    def gap(a: np.ndarray) -> float:
+        return float(np.min(sdf(transform_points(T, hand.points(HandPose({**angles, f: a}), finger=f)))))
+
     for f in FINGER_ORDER:  # close each finger until it touches (active) or to contact / resting curl (idle)
         for c in np.linspace(0.0, 1.0, 21)[1:]:
-            trial = HandPose({**angles, f: close_toward(HandPose(angles), f, c)})
-            if np.min(sdf(transform_points(T, hand.points(trial, finger=f)))) < CONTACT_TOL:
-                if f in ("thumb", *opp):
-                    angles[f] = trial.angles[f]
+            step = close_toward(HandPose(angles), f, c)
+            if gap(step) < CONTACT_TOL:
+                if f in ("thumb", *opp):  # the first touch, to ~1/32 of the last step, not a step past it
+                    lo, hi = np.asarray(angles[f], float), step
+                    for _ in range(5):
+                        mid = 0.5 * (lo + hi)
+                        lo, hi = (lo, mid) if gap(mid) < CONTACT_TOL else (mid, hi)
+                    angles[f] = hi
                 break
-            angles[f] = trial.angles[f]
+            angles[f] = step
     final = HandPose(angles)
     d = sdf(transform_points(T, hand.points(final)))
     if np.min(d) < -MAX_PENETRATION:
@@ -150,6 +194,58 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
     if not any(f in touching for f in opp):
         return None, "no opposing finger touches"
     return HandGrasp(grasp_type, T, final, touching), ""
+
+
+def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.random.Generator,
+                max_offset: float, reaims: int = 3) -> tuple[HandGrasp | None, Grasp | None, np.ndarray | None, str]:
+    """(hand grasp, UMI grasp, the hand's contact centre, "") for a demonstrator holding the region of
+    ``grasp`` (an antipodal UMI grasp), or (None, None, None, why not).
+
+    The hand is placed directly (:func:`place_hand`: thumb on one jaw's side, drawn first and then
+    the other, palm along the approach) rather than optimised onto the two contacts, and re-aimed up
+    to ``reaims`` times by the distance its contact centre landed from the grasp centre, as a person
+    corrects a hold toward the spot they meant. The UMI operator then imitates the hand: jaws through
+    the hand's contact centre (:func:`grasp_through`) where an antipodal pair lies there within
+    ``max_offset``, else ``grasp`` slid toward it (``generator._snap_grasp_to_contact``). The caller
+    checks the centre bound, the table and the reach.
+    """
+    from h2g_bench.synth.generator import _snap_grasp_to_contact
+
+    centre = grasp.T_obj_tcp[:3, 3]
+    x0, z = grasp.T_obj_tcp[:3, 0], grasp.T_obj_tcp[:3, 2]
+    first = float(rng.choice([-1.0, 1.0]))
+    hg, why, x = None, "no try", x0
+    spread = 0.0
+    for spread, sign in ((0.0, first), (0.0, -first), (0.4, first)):
+        x = sign * x0
+        hg, why = place_hand(hand, grasp_type, obj.sdf, centre, x, z, spread)
+        if hg is not None:
+            break
+    if hg is None:
+        return None, None, None, why
+
+    def contact(h: HandGrasp) -> np.ndarray | None:
+        return hand_contact_centre(transform_points(h.T_obj_hand, hand.points(h.pose)), obj.points)
+
+    c = contact(hg)
+    if c is None:
+        return None, None, None, "no contact"
+    aim = centre.copy()
+    for _ in range(reaims):
+        miss = centre - c
+        if np.linalg.norm(miss) <= 0.5 * max_offset:
+            break
+        hg2, _ = place_hand(hand, grasp_type, obj.sdf, aim + miss, x, z, spread)
+        c2 = None if hg2 is None else contact(hg2)
+        if c2 is None or np.linalg.norm(centre - c2) >= np.linalg.norm(miss):
+            break
+        hg, c, aim = hg2, c2, aim + miss
+    umi = grasp_through(obj.mesh, obj.sdf, c, x, z)
+    if umi is None or np.linalg.norm(c - umi.T_obj_tcp[:3, 3]) > max_offset:
+        slid = _snap_grasp_to_contact(obj, grasp, c)
+        if umi is None or np.linalg.norm(c - slid.T_obj_tcp[:3, 3]) <= max_offset:
+            umi = slid
+    return hg, umi, c, ""
 
 
 def flip_approaches(R_start: np.ndarray, R_end: np.ndarray, x: np.ndarray, n: int = 36,
@@ -168,19 +264,22 @@ def flip_approaches(R_start: np.ndarray, R_end: np.ndarray, x: np.ndarray, n: in
 
 
 def hand_first_flip_grasp(obj, hand: HandModel, grasp_type: str, R_start: np.ndarray, R_end: np.ndarray,
-                          rng: np.random.Generator, tries: int = 12) -> tuple[HandGrasp | None, Grasp | None,
-                                                                             np.ndarray | None, str]:
+                          rng: np.random.Generator, tries: int = 12,
+                          axes: list[np.ndarray] | None = None) -> tuple[HandGrasp | None, Grasp | None,
+                                                                         np.ndarray | None, str]:
     """(hand grasp, UMI grasp, the hand's contact centre, "") for a flip between the resting rotations
     ``R_start`` and ``R_end``, or (None, None, None, why the last try failed).
 
     The hand closes along the axis the object tips about (thumb on one end, fingers on the other, as a
     book is turned over by its edges): that axis stays horizontal through the flip, and the approach,
-    perpendicular to it, is drawn among those pointing down or sideways at both faces."""
-    axis = tipping_axis(R_start, R_end)
+    perpendicular to it, is drawn among those pointing down or sideways at both faces. ``axes``
+    (:func:`flip_axes`) are the tipping axes to draw from, narrowest first; by default the one
+    :func:`tipping_axis` gives."""
+    axes = axes or [tipping_axis(R_start, R_end)]
     centre = 0.5 * (obj.points.min(0) + obj.points.max(0))
     why = "no try"
     for _ in range(tries):
-        x = axis * rng.choice([-1.0, 1.0])
+        x = axes[int(rng.integers(min(len(axes), 3)))] * rng.choice([-1.0, 1.0])
         zs = flip_approaches(R_start, R_end, x)
         if not len(zs):
             return None, None, None, "no approach clears the table at both faces"
@@ -202,4 +301,5 @@ def hand_first_flip_grasp(obj, hand: HandModel, grasp_type: str, R_start: np.nda
     return None, None, None, why
 
 
-__all__ = ["flip_approaches", "grasp_through", "hand_first_flip_grasp", "place_hand", "tipping_axis"]
+__all__ = ["flip_approaches", "flip_axes", "grasp_through", "hand_first_flip_grasp", "place_hand", "placed_hold",
+           "tipping_axis"]

@@ -11,6 +11,8 @@ import numpy as np
 from h2g_bench.data.io import Dataset, atomic_write_bytes
 from h2g_bench.synth.objects import CATEGORY_SHARES
 
+ROTATION_BINS = np.arange(0, 200, 20)  # degrees; the last bin, 160–180°, also holds 180° exactly
+
 
 def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
     rows = list(ds.rows.values())
@@ -48,9 +50,12 @@ def dataset_stats(ds: Dataset) -> tuple[str, dict[str, Any]]:
         hist, edges = np.histogram(sim, bins=np.linspace(0.9, 1.0, 11))
         lines.append("  similarity histogram: " + " ".join(f"{e:.2f}:{h}" for e, h in zip(edges[:-1], hist)))
     if len(rot):
-        hist, edges = np.histogram(rot, bins=np.arange(0, 200, 20))
+        hist, edges = np.histogram(rot, bins=ROTATION_BINS)
         lines.append(f"  object rotation start→end (deg): mean {rot.mean():.1f}, median {np.median(rot):.1f}")
         lines.append("  rotation histogram: " + " ".join(f"{int(e)}-{int(e) + 20}:{h}" for e, h in zip(edges[:-1], hist)))
+        for motion, h in stats["rotation_histogram_by_motion"].items():
+            lines.append(f"  rotation histogram, {motion}: "
+                         + " ".join(f"{int(e)}-{int(e) + 20}:{n}" for e, n in zip(ROTATION_BINS[:-1], h)))
     lines.append(f"  grasp types: {stats['grasp_types']}")
     for split, mix in stats["motion_pct"].items():
         lines.append(f"  motions, {split}: " + ", ".join(f"{k} {v:.1f} %" for k, v in mix.items()))
@@ -72,6 +77,7 @@ def _task_stats(ds: Dataset, rows: list[dict[str, Any]]) -> dict[str, dict[str, 
     radius = SR_FRACTION * TABLE_WIDTH
     dist: dict[str, list[float]] = {}
     motions: dict[str, list[str]] = {}
+    rotation: dict[str, list[float]] = {}
     for r in rows:
         with np.load(ds.episode_path(r["episode_id"])) as z:
             # the true poses (revision 4 stores the Demo's tracked ones beside them)
@@ -81,7 +87,12 @@ def _task_stats(ds: Dataset, rows: list[dict[str, Any]]) -> dict[str, dict[str, 
             extra = json.loads(str(z["__extra__"].reshape(-1)[0])) if "__extra__" in z.files else {}
         dist.setdefault(r["split"], []).append(d)
         motions.setdefault(r["split"], []).append(str(extra.get("motion", "recorded")))
+        rotation.setdefault(str(extra.get("motion", "recorded")), []).append(float(r["rotation_deg"]))
     return {
+        # per motion, episodes per 20° of object rotation start → end (0–20°, …, 160–180°): how far a
+        # flip really turns the object (paper Fig. 2's rotation range)
+        "rotation_histogram_by_motion": {m: np.histogram(v, bins=ROTATION_BINS)[0].tolist()
+                                         for m, v in sorted(rotation.items())},
         "motion_pct": {s: {m: round(100 * v.count(m) / len(v), 2) for m in sorted(set(v))}
                        for s, v in sorted(motions.items())},
         "displacement_m": {s: {"n": len(v), "min": float(np.min(v)), "median": float(np.median(v)),

@@ -52,6 +52,7 @@ from h2g_bench.synth.generator import (
     GeneratorConfig,
     ObjectAsset,
     Rejected,
+    capable_mix,
     derive_seed,
     draw_motion,
     generate_episode,
@@ -84,8 +85,13 @@ REVISIONS: dict[int, GeneratorConfig] = {
 #    success radius (0.07 m) is at most half of any displacement; the validation replays each take as
 #    a default `run --method oracle` will. The Demo's object poses are a pose tracker's reports (the
 #    truth under truth/*); 256 tracks carry the depth camera's readings, stored as float16, and the
-#    observed hand is stored as int8 offsets from its joints (data.hand_codec). Flips
-#    (hand-first synthesis is measured but not adopted: docs/data.md) are still to come.
+#    observed hand is stored as int8 offsets from its joints (data.hand_codec). Flips: the target
+#    face first, among those some start grasp still fits, the hand placed directly on such a grasp
+#    and re-aimed onto its region (flip_grasps="placed", 12 grasps per start pose); a flip tips the
+#    object at least 45°; a slot's first 4 takes ask for its own motion, and the objects that can be
+#    flipped (ObjectAsset.can_flip: 26 of mini's 40 evaluation objects, 197 of its 302 cases) are asked
+#    for 60 % flips, those that cannot for none, so that the suite asks motion_mix's 40 %
+#    (docs/data.md: flips 4.8 % → 30.1 % of mini's test split, 30–36 % of every split).
 #    Measured on revision 3 (the 8 evaluation objects test-000…007, 64 cases,
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
 #    validation_replay="as_run" kept 63 cases (one left empty: the fixed split sizes fail), 3.2 %
@@ -93,7 +99,9 @@ REVISIONS: dict[int, GeneratorConfig] = {
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
     4: replace(REVISIONS[3], workspace_x=(0.24, 0.52), workspace_y=(-0.50, 0.50), displacement_range=(0.15, 0.30),
                min_displacement=0.14, validation_replay="as_run", object_pose_observation="tracked",
-               track_points=256, track_depth=True, compact_tracks=True, compact_hand=True),
+               track_points=256, track_depth=True, compact_tracks=True, compact_hand=True,
+               flip_grasps="placed", flip_grasp_tries=12, slot_motion_takes=4, flip_capable_share=0.6,
+               flip_min_tilt_deg=45.0),
 }
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
@@ -245,15 +253,23 @@ def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- build
-def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int = 0) -> str | None:
+def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int = 0,
+                can_flip: bool | None = None) -> str | None:
     """The motion take ``attempt`` of a slot asks for, or None where the take draws its own.
 
     The first ``cfg.slot_motion_takes`` takes ask for the slot's motion, drawn from the unit's seed
-    and the slot's index only, so a replaced object keeps the slot's motion and a test can recompute it.
+    and the slot's index only, so a test can recompute it. With ``cfg.flip_capable_share`` the draw
+    is from :func:`~h2g_bench.synth.generator.capable_mix` for whether the object ``can_flip`` (so a
+    replaced object keeps the slot's motion unless it can flip where the other could not, or back).
     """
     if attempt >= cfg.slot_motion_takes:
         return None
-    return draw_motion(cfg, np.random.default_rng(derive_seed(unit.seed, s_idx, "motion")))
+    rng = np.random.default_rng(derive_seed(unit.seed, s_idx, "motion"))
+    if cfg.flip_capable_share > 0:
+        if can_flip is None:
+            raise ValueError("slot_motion: flip_capable_share needs whether the object can flip")
+        return draw_motion(cfg, rng, capable_mix(cfg, can_flip))
+    return draw_motion(cfg, rng)
 
 
 def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, asset: ObjectAsset, mesh,
@@ -267,8 +283,9 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
     for attempt in attempts:
         seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
         try:
+            can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
             ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg,
-                                  kind=slot_motion(unit, s_idx, cfg, attempt))
+                                  kind=slot_motion(unit, s_idx, cfg, attempt, can_flip))
         except Rejected as e:
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
