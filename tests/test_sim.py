@@ -95,6 +95,36 @@ def test_scripted_grasp_places_a_5cm_box_within_1cm(arm, start, goal, yaw):
     assert np.linalg.norm(p - [*goal, TABLE_TOP_Z + 0.025]) < 0.01
 
 
+def test_finger_contacts_are_counted_as_a_loop_over_every_contact_would():
+    """object_in_contact_with_fingers reads the contact arrays at once (issue 21: the loop over contacts
+    cost more than a step while grasped); over a scripted pick and place it counts what the loop did."""
+    box = trimesh.creation.box([0.05, 0.05, 0.05])
+    sim = Simulation(box, make_pose(None, [0.45, 0.15, TABLE_TOP_Z + 0.025]))
+    step = sim.step
+    counts = []
+
+    def loop_count(arm):
+        touching = set()
+        for i in range(sim.data.ncon):
+            c = sim.data.contact[i]
+            if c.geom1 in sim.obj_geoms and c.geom2 in sim.pad_geoms[arm]:
+                touching.add(c.geom2)
+            elif c.geom2 in sim.obj_geoms and c.geom1 in sim.pad_geoms[arm]:
+                touching.add(c.geom1)
+        return len(touching)
+
+    def checked_step(n=None):
+        step(n)
+        for arm in ARMS:
+            counts.append((sim.object_in_contact_with_fingers(arm), loop_count(arm)))
+
+    sim.step = checked_step
+    _pick_and_place(sim, "left", (0.45, 0.15), (0.40, 0.05), TABLE_TOP_Z + 0.025, R=R_DOWN)
+    fast, loop = zip(*counts)
+    assert fast == loop
+    assert max(fast) == 2 and min(fast) == 0
+
+
 def test_pushed_box_slides_the_distance_friction_predicts():
     box = trimesh.creation.box([0.05, 0.05, 0.05])
     sim = Simulation(box, make_pose(None, [0.6, -0.45, TABLE_TOP_Z + 0.025]))  # far from the arms

@@ -47,6 +47,9 @@ class Simulation:
             {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.obj_body and m.geom_contype[g]}
             if self.has_object else set()
         )
+        self._obj_geom_mask = np.zeros(m.ngeom, dtype=bool)
+        self._obj_geom_mask[list(self.obj_geoms)] = True
+        self._pad_ids = {arm: np.array(sorted(self.pad_geoms[arm])) for arm in ARMS}
         self._renderer: mujoco.Renderer | None = None
         self._sensor_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._geom_class: np.ndarray | None = None
@@ -152,15 +155,12 @@ class Simulation:
 
     def object_in_contact_with_fingers(self, arm: str) -> int:
         """How many of ``arm``'s two finger pads touch the object (0, 1 or 2)."""
-        pads = self.pad_geoms[arm]
-        touching = set()
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            if c.geom1 in self.obj_geoms and c.geom2 in pads:
-                touching.add(c.geom2)
-            elif c.geom2 in self.obj_geoms and c.geom1 in pads:
-                touching.add(c.geom1)
-        return len(touching)
+        if not self.data.ncon:
+            return 0
+        g = self.data.contact.geom  # (ncon, 2), read at once: a Python loop over contacts cost more than a step
+        a, b = g[:, 0], g[:, 1]
+        partners = np.concatenate([b[self._obj_geom_mask[a]], a[self._obj_geom_mask[b]]])
+        return int(np.count_nonzero(np.isin(self._pad_ids[arm], partners)))
 
     # ------------------------------------------------------------------------------ render
     def render(self, camera: str = "third_person", width: int = RENDER_SIZE[0], height: int = RENDER_SIZE[1]) -> np.ndarray:
