@@ -59,27 +59,29 @@ def test_a_hand_first_flip_hold_closes_about_the_tipping_axis(box):
     assert found >= 2
 
 
-def test_the_generator_keeps_only_holds_usable_at_both_faces_and_reached(box):
+@pytest.mark.parametrize("mode", ["hand_first", "placed"])
+def test_the_generator_keeps_only_holds_usable_at_both_faces_and_reached(box, mode):
     from dataclasses import replace
 
-    from h2g_bench.synth.generator import Rejected, _hand_first_flip
+    from h2g_bench.synth.generator import Rejected, _hand_first_flip, _placed_flip
     from h2g_bench.synth.suites import generator_config
 
-    cfg = replace(generator_config(4), flip_grasps="hand_first")
+    cfg = replace(generator_config(4), flip_grasps=mode)
+    plan = {"hand_first": _hand_first_flip, "placed": _placed_flip}[mode]
     hand = HandModel(0.19, "right", 778, seed=0)
     kept = 0
     for seed in range(8):
         O1 = box.resting_pose(0, 0.3 * seed, (0.40, 0.12))
         try:
-            k2, arm, hg, g, c = _hand_first_flip(box, hand, 0, O1, 0.1, np.random.default_rng(seed), cfg)
+            k2, arm, hg, g, c = plan(box, hand, 0, O1, 0.1, np.random.default_rng(seed), cfg)
         except Rejected as e:
-            assert str(e).startswith("hand-first flip:")
+            assert str(e).startswith(("hand-first flip:", "placed flip:", "no grasp"))
             continue
         kept += 1
         assert k2 != 0 and arm in ("left", "right")
         assert table_feasible_grasps(O1, [g]) and grasps_fitting_face(box, [g], k2)
         assert np.linalg.norm(c - g.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset
-    assert kept >= 1
+    assert kept >= (1 if mode == "hand_first" else 2)
 
 
 def test_a_turn_over_tips_about_the_narrowest_horizontal_axis(box):
@@ -119,11 +121,7 @@ def test_closing_fingers_stop_at_the_first_touch(box):
 
 
 def test_a_placed_hold_pairs_the_hand_with_a_grasp_usable_at_both_faces(box):
-    from dataclasses import replace
-
-    from h2g_bench.synth.generator import Rejected, _placed_flip
     from h2g_bench.synth.hand_first import placed_hold
-    from h2g_bench.synth.suites import generator_config
 
     hand = HandModel(0.19, "right", 778, seed=0)
     both = grasps_fitting_face(box, grasps_fitting_face(box, box.grasps, 0), 2)
@@ -140,20 +138,6 @@ def test_a_placed_hold_pairs_the_hand_with_a_grasp_usable_at_both_faces(box):
         assert abs(umi.T_obj_tcp[:3, 2] @ g.T_obj_tcp[:3, 2]) > 0.99  # the UMI keeps the grasp's approach
         assert np.linalg.norm(c - g.T_obj_tcp[:3, 3]) < 0.05  # the hand holds the grasp's region
     assert held >= 3
-    cfg = replace(generator_config(4), flip_grasps="placed")
-    kept = 0
-    for seed in range(8):
-        O1 = box.resting_pose(0, 0.3 * seed, (0.40, 0.12))
-        try:
-            k2, arm, hg, g, c = _placed_flip(box, hand, 0, O1, 0.1, np.random.default_rng(seed), cfg)
-        except Rejected as e:
-            assert str(e).startswith(("placed flip:", "no grasp"))
-            continue
-        kept += 1
-        assert k2 != 0 and arm in ("left", "right")
-        assert table_feasible_grasps(O1, [g]) and grasps_fitting_face(box, [g], k2)
-        assert np.linalg.norm(c - g.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset
-    assert kept >= 2
 
 
 @pytest.mark.slow

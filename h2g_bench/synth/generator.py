@@ -389,13 +389,14 @@ def grasps_fitting_face(obj: ObjectAsset, grasps: list[Grasp], k: int) -> list[G
 
 
 def flip_face(obj: ObjectAsset, grasps: list[Grasp], k1: int, rng: np.random.Generator,
-              rule: str = "random") -> tuple[int, list[Grasp]]:
+              rule: str = "random", min_tilt_deg: float = 0.0) -> tuple[int, list[Grasp]]:
     """The face a flip from face ``k1`` lands on, and the grasps of ``grasps`` that fit both faces.
 
     ``rule`` is :attr:`GeneratorConfig.flip_face`; raises :class:`Rejected` when the chosen face
-    ("random") or every other face ("fitting") leaves no grasp.
+    ("random") or every other face ("fitting") leaves no grasp. Only faces tipped at least
+    ``min_tilt_deg`` from ``k1`` count (:meth:`ObjectAsset.tilt_deg`).
     """
-    others = [k for k in range(len(obj.stable)) if k != k1]
+    others = [k for k in range(len(obj.stable)) if k != k1 and obj.tilt_deg(k1, k) >= min_tilt_deg]
     if rule == "fitting":
         fits = {k: grasps_fitting_face(obj, grasps, k) for k in others}
         others = [k for k in others if fits[k]]
@@ -558,20 +559,28 @@ def _hand_first_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray,
                                                        axes=axes[k2] or None)
         if hg is None:
             continue
-        at_start = table_feasible_grasps(O1, [grasp])
-        if not at_start or not grasps_fitting_face(obj, at_start, k2):
-            why = "the hold does not clear the table at both faces"
-            continue
-        grasp = at_start[0]
-        if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
-            why = "centre offset"
-            continue
-        W = O1 @ grasp.T_obj_tcp
-        for a in (arm, *[x for x in ARMS if x != arm]):
-            if _reachable(a, [W, _pregrasp(W)], rng):
-                return k2, a, hg, grasp, c_obj
-        why = "no arm reaches the hold at the start pose"
+        used, grasp, why = _flip_hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
+        if used:
+            return k2, used, hg, grasp, c_obj
     raise Rejected(f"hand-first flip: {why}")
+
+
+def _flip_hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int, grasp: Grasp, c_obj: np.ndarray, arm: str,
+                      rng: np.random.Generator, cfg: GeneratorConfig) -> tuple[str | None, Grasp, str]:
+    """(the arm that reaches it, the grasp as usable at the start, "") for a flip hold that clears the
+    table at both faces, pairs within ``cfg.max_centre_offset`` and an arm reaches; else (None, the
+    grasp, why not)."""
+    at_start = table_feasible_grasps(O1, [grasp])
+    if not at_start or not grasps_fitting_face(obj, at_start, k2):
+        return None, grasp, "the hold does not clear the table at both faces"
+    grasp = at_start[0]
+    if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
+        return None, grasp, "centre offset"
+    W = O1 @ grasp.T_obj_tcp
+    for a in (arm, *[x for x in ARMS if x != arm]):
+        if _reachable(a, [W, _pregrasp(W)], rng):
+            return a, grasp, ""
+    return None, grasp, "no arm reaches the hold at the start pose"
 
 
 def _placed_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray, mass: float,
@@ -586,34 +595,18 @@ def _placed_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray, mas
     at_start = table_feasible_grasps(O1, obj.grasps)
     if not at_start:
         raise Rejected("no grasp approachable from above or the side at the start pose")
-    others = [k for k in range(len(obj.stable)) if k != k1 and obj.tilt_deg(k1, k) >= cfg.flip_min_tilt_deg]
-    fits = {k: grasps_fitting_face(obj, at_start, k) for k in others}
-    others = [k for k in others if fits[k]]
-    if not others:
-        raise Rejected("no grasp usable at both the start and the flipped pose")
-    p = obj.stable_prob[others] / obj.stable_prob[others].sum()
-    k2 = int(others[int(rng.choice(len(others), p=p))])
+    k2, fitting = flip_face(obj, at_start, k1, rng, "fitting", cfg.flip_min_tilt_deg)
     arm = "left" if O1[1, 3] >= 0 else "right"
     why = "no try"
-    for gi in rng.permutation(len(fits[k2]))[: cfg.flip_grasp_tries]:
-        base = fits[k2][gi]
+    for gi in rng.permutation(len(fitting))[: cfg.flip_grasp_tries]:
+        base = fitting[gi]
         hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
                                             cfg.max_centre_offset)
         if hg is None:
             continue
-        at = table_feasible_grasps(O1, [grasp])
-        if not at or not grasps_fitting_face(obj, at, k2):
-            why = "the hold does not clear the table at both faces"
-            continue
-        grasp = at[0]
-        if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
-            why = "centre offset"
-            continue
-        W = O1 @ grasp.T_obj_tcp
-        for a in (arm, *[x for x in ARMS if x != arm]):
-            if _reachable(a, [W, _pregrasp(W)], rng):
-                return k2, a, hg, grasp, c_obj
-        why = "no arm reaches the hold at the start pose"
+        used, grasp, why = _flip_hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
+        if used:
+            return k2, used, hg, grasp, c_obj
     raise Rejected(f"placed flip: {why}")
 
 
