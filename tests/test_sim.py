@@ -96,8 +96,8 @@ def test_scripted_grasp_places_a_5cm_box_within_1cm(arm, start, goal, yaw):
 
 
 def test_finger_contacts_are_counted_as_a_loop_over_every_contact_would():
-    """object_in_contact_with_fingers reads the contact arrays at once (issue 21: the loop over contacts
-    cost more than a step while grasped); over a scripted pick and place it counts what the loop did."""
+    """object_in_contact_with_fingers reads the contact arrays at once (issue 21: it runs every env step
+    while the gripper is closed); over a scripted pick and place it counts what the loop did."""
     box = trimesh.creation.box([0.05, 0.05, 0.05])
     sim = Simulation(box, make_pose(None, [0.45, 0.15, TABLE_TOP_Z + 0.025]))
     step = sim.step

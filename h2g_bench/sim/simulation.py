@@ -49,7 +49,6 @@ class Simulation:
         )
         self._obj_geom_mask = np.zeros(m.ngeom, dtype=bool)
         self._obj_geom_mask[list(self.obj_geoms)] = True
-        self._pad_ids = {arm: np.array(sorted(self.pad_geoms[arm])) for arm in ARMS}
         self._renderer: mujoco.Renderer | None = None
         self._sensor_renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._geom_class: np.ndarray | None = None
@@ -157,10 +156,12 @@ class Simulation:
         """How many of ``arm``'s two finger pads touch the object (0, 1 or 2)."""
         if not self.data.ncon:
             return 0
-        g = self.data.contact.geom  # (ncon, 2), read at once: a Python loop over contacts cost more than a step
+        # the contact pairs read at once (a Python loop over data.contact took 10 µs with 12 contacts, this
+        # 4 µs; np.isin took 21 µs): the geoms that touch an object geom, among the arm's finger pads
+        g = self.data.contact.geom
         a, b = g[:, 0], g[:, 1]
-        partners = np.concatenate([b[self._obj_geom_mask[a]], a[self._obj_geom_mask[b]]])
-        return int(np.count_nonzero(np.isin(self._pad_ids[arm], partners)))
+        pads, on_obj = self.pad_geoms[arm], self._obj_geom_mask
+        return len(pads.intersection(b[on_obj[a]].tolist()) | pads.intersection(a[on_obj[b]].tolist()))
 
     # ------------------------------------------------------------------------------ render
     def render(self, camera: str = "third_person", width: int = RENDER_SIZE[0], height: int = RENDER_SIZE[1]) -> np.ndarray:
