@@ -169,18 +169,19 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
         return None, "the open hand cannot clear the object"
     opp = GRASP_TYPES[grasp_type]["opposing"]
     angles = dict(pose0.angles)
-    def gap(a: np.ndarray) -> float:
-        return float(np.min(sdf(transform_points(T, hand.points(HandPose({**angles, f: a}), finger=f)))))
+
+    def gap(finger: str, a: np.ndarray) -> float:  # the finger's clearance with its joints at ``a``
+        return float(np.min(sdf(transform_points(T, hand.points(HandPose({**angles, finger: a}), finger=finger)))))
 
     for f in FINGER_ORDER:  # close each finger until it touches (active) or to contact / resting curl (idle)
         for c in np.linspace(0.0, 1.0, 21)[1:]:
             step = close_toward(HandPose(angles), f, c)
-            if gap(step) < CONTACT_TOL:
+            if gap(f, step) < CONTACT_TOL:
                 if f in ("thumb", *opp):  # the first touch, to ~1/32 of the last step, not a step past it
                     lo, hi = np.asarray(angles[f], float), step
                     for _ in range(5):
                         mid = 0.5 * (lo + hi)
-                        lo, hi = (lo, mid) if gap(mid) < CONTACT_TOL else (mid, hi)
+                        lo, hi = (lo, mid) if gap(f, mid) < CONTACT_TOL else (mid, hi)
                     angles[f] = hi
                 break
             angles[f] = step
