@@ -6,7 +6,9 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
 2. Grasp: an antipodal, collision-free grasp reachable by one R1 Lite arm, approaching from above
    or from the side; the demonstrator's hand is placed on the same contact region by optimisation
    (:mod:`h2g_bench.synth.grasp_synthesis`), and the UMI grasp is then moved onto the hand's contact
-   centre — the operator imitates the hand's contact area and grasp orientation.
+   centre — the operator imitates the hand's contact area and grasp orientation. A flip needs a
+   grasp usable at both resting faces; draft revision 4 places the hand directly on one
+   (``flip_grasps="placed"``, :mod:`h2g_bench.synth.hand_first`), since the fit rarely holds on them.
 3. Motion: in-plane rotation, vertical flip (another resting pose) or a plain transfer; lift,
    carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.synth.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
