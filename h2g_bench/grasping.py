@@ -173,3 +173,44 @@ def table_feasible_grasps(O: np.ndarray, grasps: list[Grasp], max_shift: float =
                       g.normals, g.quality)
         out.append(g)
     return out
+
+
+def snap_grasp_to_contact(mesh: trimesh.Trimesh, sdf: GridSDF, grasp: Grasp, target: np.ndarray,
+                          mu: float = 0.15) -> Grasp:
+    """``grasp`` moved (within its y–z plane, at most 15 mm) toward ``target`` (the demonstrator's
+    contact centre, object frame), onto the object's surface along its closing axis, where the two
+    points are still an antipodal pair inside the UMI's opening and the fingers and palm stay clear;
+    ``grasp`` itself where no such move exists. How the UMI operator imitates where the hand held."""
+    T = grasp.T_obj_tcp
+    x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
+    d = target - T[:3, 3]
+    shift = np.dot(d, y) * y + np.dot(d, z) * z
+    if np.linalg.norm(shift) > 0.015:
+        shift *= 0.015 / np.linalg.norm(shift)
+    for frac in (1.0, 0.6, 0.3):
+        c = T[:3, 3] + frac * shift
+        locs, _, tri = mesh.ray.intersects_location(np.stack([c, c]), np.stack([-x, x]), multiple_hits=True)
+        if len(locs) < 2:
+            continue
+        s = (locs - c) @ x
+        left = np.flatnonzero(s < 0)
+        right = np.flatnonzero(s > 0)
+        if not len(left) or not len(right):
+            continue
+        li = left[np.argmin(-s[left])]
+        ri = right[np.argmin(s[right])]
+        p1, p2 = locs[li], locs[ri]
+        n1, n2 = mesh.face_normals[tri[li]], mesh.face_normals[tri[ri]]
+        w = float(np.linalg.norm(p2 - p1))
+        if w > UMI.max_width - 0.004 or w < 0.008:
+            continue
+        cone = np.arctan(mu)
+        if np.arccos(np.clip(np.dot(-n1, x), -1, 1)) > cone or np.arccos(np.clip(np.dot(n2, x), -1, 1)) > cone:
+            continue
+        Tn = T.copy()
+        Tn[:3, 3] = 0.5 * (p1 + p2)
+        f2, p2s = gripper_points(w)
+        if np.min(sdf(transform_points(Tn, f2))) < 0.001 or np.min(sdf(transform_points(Tn, p2s))) < 0.004:
+            continue
+        return Grasp(Tn, w, np.stack([p1, p2]), np.stack([n1, n2]), grasp.quality)
+    return grasp

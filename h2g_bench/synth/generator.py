@@ -55,8 +55,8 @@ from h2g_bench.grasping import (
     Grasp,
     approach_ok,
     clears_table,
-    gripper_points,
     sample_antipodal,
+    snap_grasp_to_contact,
     table_feasible_grasps,
 )
 from h2g_bench.grippers import UMI
@@ -327,44 +327,6 @@ def _pregrasp(T: np.ndarray, d: float = 0.10) -> np.ndarray:
     return T @ make_pose(None, [0, 0, -d])
 
 
-def _snap_grasp_to_contact(obj: ObjectAsset, grasp: Grasp, target: np.ndarray, mu: float = 0.15) -> Grasp:
-    """Move the grasp (within its y–z plane) toward the hand's contact centre, keeping it antipodal."""
-    T = grasp.T_obj_tcp
-    x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
-    d = target - T[:3, 3]
-    shift = np.dot(d, y) * y + np.dot(d, z) * z
-    if np.linalg.norm(shift) > 0.015:
-        shift *= 0.015 / np.linalg.norm(shift)
-    fingers, palm = gripper_points(grasp.width)
-    for frac in (1.0, 0.6, 0.3):
-        c = T[:3, 3] + frac * shift
-        locs, _, tri = obj.mesh.ray.intersects_location(np.stack([c, c]), np.stack([-x, x]), multiple_hits=True)
-        if len(locs) < 2:
-            continue
-        s = (locs - c) @ x
-        left = np.flatnonzero(s < 0)
-        right = np.flatnonzero(s > 0)
-        if not len(left) or not len(right):
-            continue
-        li = left[np.argmin(-s[left])]
-        ri = right[np.argmin(s[right])]
-        p1, p2 = locs[li], locs[ri]
-        n1, n2 = obj.mesh.face_normals[tri[li]], obj.mesh.face_normals[tri[ri]]
-        w = float(np.linalg.norm(p2 - p1))
-        if w > UMI.max_width - 0.004 or w < 0.008:
-            continue
-        cone = np.arctan(mu)
-        if np.arccos(np.clip(np.dot(-n1, x), -1, 1)) > cone or np.arccos(np.clip(np.dot(n2, x), -1, 1)) > cone:
-            continue
-        Tn = T.copy()
-        Tn[:3, 3] = 0.5 * (p1 + p2)
-        f2, p2s = gripper_points(w)
-        if np.min(obj.sdf(transform_points(Tn, f2))) < 0.001 or np.min(obj.sdf(transform_points(Tn, p2s))) < 0.004:
-            continue
-        return Grasp(Tn, w, np.stack([p1, p2]), np.stack([n1, n2]), grasp.quality)
-    return grasp
-
-
 # ----------------------------------------------------------------------------- episode
 @dataclass
 class _Task:
@@ -447,7 +409,7 @@ def place_demonstration_grasp(obj: ObjectAsset, hand: HandModel, grasp: Grasp, O
     c_obj = hand_contact_centre(hand_pts_obj, obj.points)
     if c_obj is None:
         return Placement("no contact", hg)
-    snapped = table_feasible_grasps(O1, [_snap_grasp_to_contact(obj, grasp, c_obj)])
+    snapped = table_feasible_grasps(O1, [snap_grasp_to_contact(obj.mesh, obj.sdf, grasp, c_obj)])
     grasp = snapped[0] if snapped else grasp
     offset = grasp.T_obj_tcp[:3, :3].T @ (c_obj - grasp.T_obj_tcp[:3, 3])
     # the operator's imitation is only as close as the two grasps' centres: pairs whose

@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from h2g_bench.geometry import axis_angle_to_matrix, make_pose, normalize, transform_points
-from h2g_bench.grasping import Grasp, gripper_points
+from h2g_bench.grasping import Grasp, gripper_points, snap_grasp_to_contact
 from h2g_bench.grippers import UMI
 from h2g_bench.sdf import GridSDF
 from h2g_bench.synth.grasp_synthesis import (
@@ -207,11 +207,9 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
     to ``reaims`` times by the distance its contact centre landed from the grasp centre, as a person
     corrects a hold toward the spot they meant. The UMI operator then imitates the hand: jaws through
     the hand's contact centre (:func:`grasp_through`) where an antipodal pair lies there within
-    ``max_offset``, else ``grasp`` slid toward it (``generator._snap_grasp_to_contact``). The caller
+    ``max_offset``, else ``grasp`` slid toward it (:func:`~h2g_bench.grasping.snap_grasp_to_contact`). The caller
     checks the centre bound, the table and the reach.
     """
-    from h2g_bench.synth.generator import _snap_grasp_to_contact
-
     centre = grasp.T_obj_tcp[:3, 3]
     x0, z = grasp.T_obj_tcp[:3, 0], grasp.T_obj_tcp[:3, 2]
     first = float(rng.choice([-1.0, 1.0]))
@@ -243,7 +241,7 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
         hg, c, aim = hg2, c2, aim + miss
     umi = grasp_through(obj.mesh, obj.sdf, c, x, z)
     if umi is None or np.linalg.norm(c - umi.T_obj_tcp[:3, 3]) > max_offset:
-        slid = _snap_grasp_to_contact(obj, grasp, c)
+        slid = snap_grasp_to_contact(obj.mesh, obj.sdf, grasp, c)
         if umi is None or np.linalg.norm(c - slid.T_obj_tcp[:3, 3]) <= max_offset:
             umi = slid
     return hg, umi, c, ""
