@@ -1,6 +1,7 @@
 # Two entry points (README Quickstart): `make run` and `make test`.
 # Both create .venv when it is missing and install torch==2.13.0 (CPU build) before the package,
-# because an unconstrained torch resolve downloads a multi-GB CUDA build.
+# because an unconstrained torch resolve downloads a multi-GB CUDA build; every other package comes at
+# the version constraints.txt locks (the committed rows are bit-exact only under those versions).
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -9,18 +10,26 @@ SUITE  ?= mini
 METHOD ?= cosmoh2g
 PYTEST_ARGS ?=
 
-.PHONY: setup browser run test test-fast lint leaderboard site clean-venv
+.PHONY: setup lock browser run test test-fast lint leaderboard site clean-venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): $(BIN)/python pyproject.toml
+$(STAMP): $(BIN)/python pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
 setup: $(STAMP)
+
+## Re-lock: resolve pyproject's ranges afresh in a scratch venv and write what it installed to
+## constraints.txt (then re-check the committed rows before committing it).
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock && .venv-lock/bin/python -m pip install --quiet --upgrade pip
+	.venv-lock/bin/python -m pip install --quiet torch==2.13.0 && .venv-lock/bin/python -m pip install --quiet -e ".[dev]"
+	{ sed -n '/^#/p' constraints.txt; .venv-lock/bin/python -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt && rm -rf .venv-lock
 
 ## Headless Chromium for the results-site test (Debian's package, where apt and root allow; else the
 ## test is skipped and says why).

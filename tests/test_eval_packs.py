@@ -8,6 +8,7 @@ import json
 import shutil
 
 import pytest
+from platform_goldens import expect_exact
 
 from h2g_bench.data.io import Dataset
 from h2g_bench.data.schema import DatasetError
@@ -22,18 +23,24 @@ def test_the_committed_smoke_pack_loads_matches_its_hash_and_holds_only_the_eval
     assert root is not None and root.parent == packs_dir()
     pack = Dataset(root, verify_hashes=True)  # every episode file against its manifest row
     assert pack.splits() == sorted(EVAL_SPLITS)
-    assert pack.split_hash("train") == smoke.split_hash("train")  # recorded: a checkpoint's staleness check works
+    # recorded: a checkpoint's staleness check works (a regeneration here is another platform's bytes)
+    expect_exact("smoke-train-split", smoke.split_hash("train"), pack.split_hash("train"), root / "dataset.json")
     from h2g_bench.registry import make_method, stale_warning
 
     warning = stale_warning(make_method("cosmoh2g"), pack)  # trained on mini's train split, not smoke's
-    assert warning and smoke.split_hash("train")[:12] in warning and "missing" not in warning
+    assert warning and pack.split_hash("train")[:12] in warning and "missing" not in warning
 
 
 def test_the_committed_pack_equals_this_machines_regeneration(smoke):
-    pack = Dataset(committed_pack(NAME))
-    for split in EVAL_SPLITS:
-        assert pack.split_hash(split) == smoke.split_hash(split), split
-    assert compare_with_pack(smoke.root, NAME) == []
+    """Bit for bit on the platform that made the pack (or this platform's recording of its regeneration);
+    wherever the two differ, the run's report names each differing split."""
+    root = committed_pack(NAME)
+    pack = Dataset(root)
+    fresh = {s: smoke.split_hash(s) for s in EVAL_SPLITS}
+    expect_exact("smoke-eval-splits", fresh, {s: pack.split_hash(s) for s in EVAL_SPLITS}, root / "dataset.json")
+    differing = [s for s in EVAL_SPLITS if fresh[s] != pack.split_hash(s)]
+    lines = compare_with_pack(smoke.root, NAME)
+    assert [line.split("'")[1] for line in lines] == differing, lines
 
 
 def _copy(tmp_path, monkeypatch):
@@ -59,10 +66,11 @@ def test_a_changed_or_unlisted_pack_is_refused(tmp_path, monkeypatch):
         committed_pack("smoke-g9-seed0")
 
 
-def test_a_regeneration_that_differs_from_the_pack_is_reported(smoke, tmp_path):
+def test_a_regeneration_that_differs_from_the_pack_is_reported(tmp_path):
     copy = tmp_path / "here"
-    shutil.copytree(smoke.root, copy)
-    rows = [r for r in Dataset(copy).rows.values() if r["episode_id"] != smoke.episode_ids("test")[0]]
+    shutil.copytree(committed_pack(NAME), copy)  # the pack's own bytes, less one test episode
+    first = Dataset(copy).episode_ids("test")[0]
+    rows = [r for r in Dataset(copy).rows.values() if r["episode_id"] != first]
     from h2g_bench.data.io import write_manifest
 
     write_manifest(copy / "manifest.csv", rows)
@@ -70,7 +78,7 @@ def test_a_regeneration_that_differs_from_the_pack_is_reported(smoke, tmp_path):
     assert len(lines) == 1 and "'test' split generated here" in lines[0] and "not comparable" in lines[0]
 
 
-def test_a_run_and_gym_make_on_an_empty_cache_use_the_pack_and_generate_nothing(smoke, tmp_path, monkeypatch, capsys):
+def test_a_run_and_gym_make_on_an_empty_cache_use_the_pack_and_generate_nothing(tmp_path, monkeypatch, capsys):
     import gymnasium as gym
 
     from h2g_bench.cli import main
@@ -83,8 +91,9 @@ def test_a_run_and_gym_make_on_an_empty_cache_use_the_pack_and_generate_nothing(
     assert "committed 'smoke' evaluation splits" in capsys.readouterr().out
     assert not (cache / "datasets").exists() or not any((cache / "datasets").iterdir())  # nothing generated
     rows = [json.loads(line) for line in (out / "smoke" / "noop__test__seed0.jsonl").read_text().splitlines()]
+    pack = Dataset(committed_pack(NAME))
     assert {(r["episode_id"], r["episode_sha256"]) for r in rows} == {
-        (e, smoke.rows[e]["sha256"]) for e in smoke.episode_ids("test", include_flagged=False)}
+        (e, pack.rows[e]["sha256"]) for e in pack.episode_ids("test", include_flagged=False)}
     env = gym.make("H2G-Place-v0", suite="smoke", split="viewpoint")
     assert env.unwrapped.dataset.root == committed_pack(NAME)
     env.close()

@@ -92,10 +92,14 @@ def compare_with_pack(root: str | Path, name: str) -> list[str]:
     pack = committed_pack(name)
     if pack is None:
         return []
-    here, committed = Dataset(root), json.loads((pack / "dataset.json").read_text())["split_hashes"]
+    here = Dataset(root)
+    pack_meta = json.loads((pack / "dataset.json").read_text())
+    committed = pack_meta["split_hashes"]
+    where = (f"generated here on {here.meta.get('numeric_platform', 'an unrecorded platform')}, the pack on "
+             f"{pack_meta.get('numeric_platform', 'an unrecorded platform')}")
     return [f"the '{s}' split generated here (hash {here.split_hash(s)[:12]}…) differs from the committed one "
-            f"({committed.get(s, '')[:12]}…, {pack}); results on the two are not comparable — the committed "
-            "split is the benchmark's test set"
+            f"({committed.get(s, '')[:12]}…, {pack}; {where}); results on the two are not comparable — the "
+            "committed split is the benchmark's test set"
             for s in EVAL_SPLITS if s in here.splits() and here.split_hash(s) != committed.get(s)]
 
 

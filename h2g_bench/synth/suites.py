@@ -45,6 +45,7 @@ from h2g_bench.data.io import (
 )
 from h2g_bench.data.meshes import load_mesh, obj_bytes
 from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
+from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.process_pool import single_threaded
 from h2g_bench.synth.eval_packs import EVAL_SPLITS, committed_pack, compare_with_pack
 from h2g_bench.synth.generator import (
@@ -496,6 +497,8 @@ def _write_dataset(root: Path, name: str, suite: str, records: list[dict[str, An
         "rejections": dict(sorted(rejected.items())),
         "generation_seconds_this_run": round(time.perf_counter() - t0, 1),
         "content_hash": dataset_hash(root),
+        # the bytes are reproducible on this platform only (h2g_bench.numeric_platform)
+        "numeric_platform": numeric_platform(),
         **(extra or {}),
     }
     atomic_write_json(root / "dataset.json", meta)

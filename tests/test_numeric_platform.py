@@ -1,0 +1,82 @@
+"""The numeric platform that scopes bit-exact claims, and the per-platform goldens built on it."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import warnings
+
+import mujoco
+import numpy as np
+import platform_goldens
+import pytest
+
+from h2g_bench.numeric_platform import blas_core, numeric_platform, simd_level
+
+
+def test_the_platform_names_the_machine_its_kernels_and_the_versions_that_decide_the_bits():
+    key = numeric_platform()
+    assert key == f"{platform.machine()}-{simd_level()}-{blas_core()}-numpy{np.__version__}-mujoco{mujoco.__version__}"
+    assert blas_core() not in ("none", "unknown") and simd_level() != "unknown"
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS core names are x86's")
+def test_other_blas_kernels_are_another_platform():
+    """Forcing OpenBLAS's Sandybridge kernels changes the oracle's rows (measured); the key must see it."""
+    out = subprocess.run([sys.executable, "-c", "from h2g_bench.numeric_platform import numeric_platform as p; print(p())"],
+                         env={**os.environ, "OPENBLAS_CORETYPE": "Sandybridge"}, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert "-Sandybridge-" in out and out != numeric_platform()
+
+
+def test_a_generated_dataset_records_where_its_bytes_were_computed(smoke):
+    made_on = smoke.meta.get("numeric_platform")
+    assert made_on is None or made_on.count("-") >= 4  # caches written before the field existed lack it
+
+
+@pytest.fixture()
+def goldens(tmp_path, monkeypatch):
+    monkeypatch.setattr(platform_goldens, "PLATFORMS", tmp_path / "platforms")
+    monkeypatch.setattr(platform_goldens, "numeric_platform", lambda: "cpu-A")
+    source = tmp_path / "committed.txt"
+    source.write_text("v1")
+    return source
+
+
+def test_a_platform_without_a_recording_must_reproduce_the_committed_value(goldens):
+    platform_goldens.expect_exact("x", {"a": 1.0}, {"a": 1.0}, goldens)
+    with pytest.raises(AssertionError, match="cpu-A"):
+        platform_goldens.expect_exact("x", {"a": 1.0000001}, {"a": 1.0}, goldens)
+
+
+def test_a_recording_holds_only_differences_and_is_then_required_bit_for_bit(goldens, monkeypatch):
+    monkeypatch.setenv("H2G_RECORD_PLATFORM", "1")
+    platform_goldens.expect_exact("same", [1], [1], goldens)
+    assert not (platform_goldens.PLATFORMS / "cpu-A.json").exists()  # nothing differs: nothing recorded
+    platform_goldens.expect_exact("x", {"a": 2.5}, {"a": 1.0}, goldens)
+    monkeypatch.delenv("H2G_RECORD_PLATFORM")
+    platform_goldens.expect_exact("x", {"a": 2.5}, {"a": 1.0}, goldens)
+    with pytest.raises(AssertionError, match="recording"):
+        platform_goldens.expect_exact("x", {"a": 1.0}, {"a": 1.0}, goldens)  # the committed value is not this platform's
+    monkeypatch.setattr(platform_goldens, "numeric_platform", lambda: "cpu-B")
+    with pytest.raises(AssertionError):
+        platform_goldens.expect_exact("x", {"a": 2.5}, {"a": 1.0}, goldens)  # another platform's recording is not ours
+
+
+def test_a_recording_of_an_older_artefact_falls_back_to_the_platform_independent_check(goldens, monkeypatch):
+    monkeypatch.setenv("H2G_RECORD_PLATFORM", "1")
+    platform_goldens.expect_exact("x", {"a": 2.5}, {"a": 1.0}, goldens)
+    monkeypatch.delenv("H2G_RECORD_PLATFORM")
+    goldens.write_text("v2")  # the committed artefact was rebuilt on another platform
+
+    def weak(fresh, committed):
+        assert sorted(fresh) == sorted(committed)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        platform_goldens.expect_exact("x", {"a": 3.0}, {"a": 1.0}, goldens, weak=weak)
+    assert any("re-record" in str(w.message) for w in caught)
+    with pytest.raises(AssertionError):
+        platform_goldens.expect_exact("x", {"b": 3.0}, {"a": 1.0}, goldens, weak=weak)
