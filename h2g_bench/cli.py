@@ -227,6 +227,13 @@ def cmd_run(a: argparse.Namespace) -> int:
     stale = stale_warning(method, ds)
     if stale:
         print(f"h2g-bench: warning: {stale}", file=sys.stderr)
+    if not a.dataset and not ds.meta.get("eval_pack"):  # a suite generated here: is it the committed test set?
+        from h2g_bench.synth.eval_packs import compare_with_pack
+        from h2g_bench.synth.suites import pack_name
+
+        for line in compare_with_pack(root, pack_name(a.suite, a.data_seed, _revision(a))):
+            if f"'{a.split}' split" in line:
+                print(f"h2g-bench: warning: {line}", file=sys.stderr)
     episodes = ds.episode_ids(a.split, include_flagged=False)
     if a.limit:
         episodes = episodes[: a.limit]

@@ -99,3 +99,32 @@ def test_a_run_and_gym_make_on_an_empty_cache_use_the_pack_and_generate_nothing(
     env.close()
     with pytest.raises(FileNotFoundError, match="data generate --suite smoke"):
         gym.make("H2G-Place-v0", suite="smoke", split="train")  # training data is never committed
+
+
+def test_the_scored_splits_are_those_the_committed_leaderboard_rows_scored():
+    from pathlib import Path
+
+    from h2g_bench.data.io import split_hash
+    from h2g_bench.run_files import read_rows
+    from h2g_bench.synth.eval_packs import SCORED_SPLITS
+
+    runs = Path(__file__).resolve().parent.parent / "leaderboard" / "runs" / "mini"
+    scored = SCORED_SPLITS[pack_name("mini", 0, 3)]
+    seen = 0
+    for f in sorted(runs.glob("*__seed0.jsonl")):
+        rows = read_rows(f)
+        assert split_hash((r["episode_id"], r["episode_sha256"]) for r in rows) == scored[rows[0]["split"]], f.name
+        seen += 1
+    assert seen == 26
+
+
+def test_without_a_pack_a_suite_generated_here_is_compared_with_what_the_leaderboard_scored(smoke, monkeypatch):
+    from h2g_bench.synth import eval_packs
+
+    here = {s: eval_packs.scored_split_hash(smoke, s) for s in EVAL_SPLITS}
+    monkeypatch.setitem(eval_packs.SCORED_SPLITS, "unpacked-g3-seed0", dict(here))
+    assert compare_with_pack(smoke.root, "unpacked-g3-seed0") == []  # no pack, the same episodes
+    monkeypatch.setitem(eval_packs.SCORED_SPLITS, "unpacked-g3-seed0", {**here, "viewpoint": "0" * 64})
+    (line,) = compare_with_pack(smoke.root, "unpacked-g3-seed0")
+    assert "'viewpoint' split generated here" in line and "committed leaderboard scored" in line
+    assert compare_with_pack(smoke.root, "no-such-suite-g3-seed0") == []  # nothing to compare with

@@ -25,7 +25,7 @@ import os
 import shutil
 from pathlib import Path
 
-from h2g_bench.data.io import Dataset, atomic_write_json, dataset_hash, write_manifest
+from h2g_bench.data.io import Dataset, atomic_write_json, dataset_hash, split_hash, write_manifest
 from h2g_bench.data.schema import DatasetError
 
 EVAL_SPLITS = ("test", "hand-scale", "viewpoint")
@@ -34,6 +34,23 @@ PACK_HASHES: dict[str, str] = {
     # the smoke suite's (tests and quick trials); the default suite's follows with generator revision 4
     "smoke-g3-seed0": "02c8f5c6c7a551955a9cb638f01e19c7b34d5dab38dfc0a4a5b47fc264013be1",
 }
+
+
+# For a suite with no committed pack yet: the evaluation episodes its committed leaderboard rows
+# (leaderboard/runs/<suite>) scored, as data.io.split_hash over (episode_id, episode_sha256) of the
+# unflagged episodes (a run skips flagged ones). A suite generated elsewhere than on the rows' numeric
+# platform has other bytes (h2g_bench.numeric_platform); without this, its rows would sit beside the
+# leaderboard's as if they scored the same test set.
+SCORED_SPLITS: dict[str, dict[str, str]] = {
+    "mini-g3-seed0": {"test": "7133e3aa852dd9af4e31d3d5c4de1ea0d48b302754bad9539f863726ab5fa098",
+                      "hand-scale": "dfbe0089ea727a61ec5fc225380d35fd40a280007b6d606a3160c23c1975c029",
+                      "viewpoint": "3f75a7a816fbac4e2bbdcbbb7331a800916646d29b111aeda01a393d33043ddb"},
+}
+
+
+def scored_split_hash(ds: Dataset, split: str) -> str:
+    """The identity of the episodes a run of ``split`` scores (flagged ones excluded), as rows give it."""
+    return split_hash((i, ds.rows[i]["sha256"]) for i in ds.episode_ids(split, include_flagged=False))
 
 
 def packs_dir() -> Path:
@@ -88,11 +105,17 @@ def committed_pack(name: str) -> Path | None:
 
 def compare_with_pack(root: str | Path, name: str) -> list[str]:
     """For a suite generated here: the evaluation splits whose episodes differ from the committed
-    pack ``name`` (another CPU or library version can change the bytes), as lines to report."""
+    pack ``name`` (another CPU or library version can change the bytes), as lines to report; without a
+    pack, those that differ from what the committed leaderboard scored (:data:`SCORED_SPLITS`)."""
     pack = committed_pack(name)
-    if pack is None:
-        return []
     here = Dataset(root)
+    if pack is None:
+        scored = SCORED_SPLITS.get(name, {})
+        return [f"the '{s}' split generated here (on {here.meta.get('numeric_platform', 'an unrecorded platform')})"
+                f" is not the one the committed leaderboard scored ({scored[s][:12]}…, here "
+                f"{scored_split_hash(here, s)[:12]}…); rows on the two are not comparable — this machine "
+                "computes other bits (docs/design.md, 'Bit for bit, on which machines')"
+                for s in EVAL_SPLITS if s in scored and s in here.splits() and scored_split_hash(here, s) != scored[s]]
     pack_meta = json.loads((pack / "dataset.json").read_text())
     committed = pack_meta["split_hashes"]
     where = (f"generated here on {here.meta.get('numeric_platform', 'an unrecorded platform')}, the pack on "
@@ -103,4 +126,5 @@ def compare_with_pack(root: str | Path, name: str) -> list[str]:
             for s in EVAL_SPLITS if s in here.splits() and here.split_hash(s) != committed.get(s)]
 
 
-__all__ = ["EVAL_SPLITS", "PACK_HASHES", "committed_pack", "compare_with_pack", "packs_dir", "write_pack"]
+__all__ = ["EVAL_SPLITS", "PACK_HASHES", "SCORED_SPLITS", "committed_pack", "compare_with_pack", "packs_dir",
+           "scored_split_hash", "write_pack"]
