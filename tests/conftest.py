@@ -16,10 +16,21 @@ os.environ.setdefault("H2G_BENCH_CACHE", str(TEST_CACHE))
 
 
 @pytest.fixture(scope="session")
-def smoke_root() -> Path:
+def smoke_generated() -> Path:
+    """The smoke suite exactly as this machine generates it (its bytes depend on the numeric platform)."""
     from h2g_bench.synth.suites import ensure_suite
 
     return ensure_suite("smoke", workers=1, progress=False)
+
+
+@pytest.fixture(scope="session")
+def smoke_root(smoke_generated) -> Path:
+    """smoke as the benchmark serves it on every machine: the training splits generated here, the
+    evaluation splits the committed pack's bytes, so thresholds measured on them hold on every platform."""
+    from h2g_bench.synth.eval_packs import with_committed_eval_splits
+    from h2g_bench.synth.suites import pack_name
+
+    return with_committed_eval_splits(smoke_generated, pack_name("smoke", 0, 3), TEST_CACHE / "smoke-served")
 
 
 @pytest.fixture(scope="session")

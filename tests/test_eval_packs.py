@@ -31,11 +31,12 @@ def test_the_committed_smoke_pack_loads_matches_its_hash_and_holds_only_the_eval
     assert warning and pack.split_hash("train")[:12] in warning and "missing" not in warning
 
 
-def test_the_committed_pack_equals_this_machines_regeneration(smoke):
+def test_the_committed_pack_equals_this_machines_regeneration(smoke_generated):
     """Bit for bit on the platform that made the pack (or this platform's recording of its regeneration);
     wherever the two differ, the run's report names each differing split."""
     root = committed_pack(NAME)
     pack = Dataset(root)
+    smoke = Dataset(smoke_generated)
     fresh = {s: smoke.split_hash(s) for s in EVAL_SPLITS}
     expect_exact("smoke-eval-splits", fresh, {s: pack.split_hash(s) for s in EVAL_SPLITS}, root / "dataset.json")
     differing = [s for s in EVAL_SPLITS if fresh[s] != pack.split_hash(s)]
@@ -128,3 +129,20 @@ def test_without_a_pack_a_suite_generated_here_is_compared_with_what_the_leaderb
     (line,) = compare_with_pack(smoke.root, "unpacked-g3-seed0")
     assert "'viewpoint' split generated here" in line and "committed leaderboard scored" in line
     assert compare_with_pack(smoke.root, "no-such-suite-g3-seed0") == []  # nothing to compare with
+
+
+def test_the_served_suite_trains_on_what_was_generated_here_and_evaluates_on_the_committed_bytes(
+        smoke_generated, tmp_path):
+    from h2g_bench.synth.eval_packs import with_committed_eval_splits
+
+    pack, here = Dataset(committed_pack(NAME)), Dataset(smoke_generated)
+    served = Dataset(with_committed_eval_splits(smoke_generated, NAME, tmp_path / "served"), verify_hashes=True)
+    for s in EVAL_SPLITS:
+        assert served.split_hash(s) == pack.split_hash(s)
+    for s in ("train", "val"):
+        assert served.split_hash(s) == here.split_hash(s)
+    if served.root != here.root:  # this platform generates other evaluation bytes: an overlay was written once
+        stamp = (served.root / "dataset.json").stat().st_mtime_ns
+        assert with_committed_eval_splits(smoke_generated, NAME, tmp_path / "served") == served.root
+        assert (served.root / "dataset.json").stat().st_mtime_ns == stamp
+    assert with_committed_eval_splits(committed_pack(NAME), NAME, tmp_path / "p") == committed_pack(NAME)

@@ -103,6 +103,49 @@ def committed_pack(name: str) -> Path | None:
     return root
 
 
+def with_committed_eval_splits(root: str | Path, name: str, out: str | Path) -> Path:
+    """The dataset at ``root`` with its evaluation splits replaced by the committed pack ``name``'s bytes,
+    written to ``out`` (reused while both inputs are unchanged); ``root`` itself where they already agree
+    or there is no pack.
+
+    Why: on another numeric platform a regenerated suite's test episodes are other bytes, so anything
+    measured on them (a threshold, a score) is measured on another test set. Training on the splits
+    generated here and evaluating on the committed ones is what the benchmark means on every machine.
+    """
+    pack = committed_pack(name)
+    src = Dataset(root)
+    if pack is None:
+        return src.root
+    packed = Dataset(pack)
+    if all(s in src.splits() and src.split_hash(s) == packed.split_hash(s) for s in EVAL_SPLITS):
+        return src.root
+    out = Path(out)
+    stamp = {"generated": src.hash, "pack": packed.hash}
+    if (out / "dataset.json").exists() and json.loads((out / "dataset.json").read_text()).get("overlay_of") == stamp:
+        return out
+    tmp = out.with_name(out.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    keep = [r for r in src.rows.values() if r["split"] not in EVAL_SPLITS]
+    for ds, rows in ((src, keep), (packed, list(packed.rows.values()))):
+        for r in rows:
+            (tmp / r["file"]).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(ds.episode_path(r["episode_id"]), tmp / r["file"])
+        for obj in sorted({r["object_id"] for r in rows}):
+            shutil.copytree(ds.mesh_path(obj).parent, tmp / "objects" / obj, dirs_exist_ok=True)
+    rows = keep + list(packed.rows.values())
+    write_manifest(tmp / "manifest.csv", rows)
+    meta = {**src.meta, "overlay_of": stamp,
+            "counts": {**src.meta.get("counts", {}), **{s: len(packed.episode_ids(s)) for s in EVAL_SPLITS},
+                       "episodes": len(rows)},
+            "content_hash": dataset_hash(tmp)}
+    atomic_write_json(tmp / "dataset.json", meta)
+    if out.exists():
+        shutil.rmtree(out)
+    tmp.rename(out)
+    return out
+
+
 def compare_with_pack(root: str | Path, name: str) -> list[str]:
     """For a suite generated here: the evaluation splits whose episodes differ from the committed
     pack ``name`` (another CPU or library version can change the bytes), as lines to report; without a
@@ -127,4 +170,4 @@ def compare_with_pack(root: str | Path, name: str) -> list[str]:
 
 
 __all__ = ["EVAL_SPLITS", "PACK_HASHES", "SCORED_SPLITS", "committed_pack", "compare_with_pack", "packs_dir",
-           "scored_split_hash", "write_pack"]
+           "scored_split_hash", "with_committed_eval_splits", "write_pack"]
