@@ -11,10 +11,10 @@ rows on the 9 test episodes of ``tests/fixtures/mini-sample``; and against the c
 ``smoke`` pack (made on the machines of sessions 1–13) this machine differs in every re-executed
 oracle row and in every split hash it regenerates.
 
-That is why the evaluation splits are committed as packs (one set of bytes for everyone), why rows
-record ``version_mujoco``, and why the tests keep expected hashes per platform
-(``tests/fixtures/platform_hashes.json``) and compare re-executed rows with a tolerance off the
-recording platform.
+That is why the evaluation splits are committed as packs (one set of bytes for everyone), why the
+versions are locked (``constraints.txt``), why generated datasets record this string, and why the
+bit-exact tests compare with the committed artefact or with this platform's recording of it
+(``tests/platform_goldens.py``, ``tests/fixtures/platforms/``).
 """
 
 from __future__ import annotations
