@@ -231,9 +231,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         from h2g_bench.synth.eval_packs import compare_with_pack
         from h2g_bench.synth.suites import pack_name
 
-        for line in compare_with_pack(root, pack_name(a.suite, a.data_seed, _revision(a))):
-            if f"'{a.split}' split" in line:
-                print(f"h2g-bench: warning: {line}", file=sys.stderr)
+        for line in compare_with_pack(root, pack_name(a.suite, a.data_seed, _revision(a)), splits=(a.split,)):
+            print(f"h2g-bench: warning: {line}", file=sys.stderr)
     episodes = ds.episode_ids(a.split, include_flagged=False)
     if a.limit:
         episodes = episodes[: a.limit]

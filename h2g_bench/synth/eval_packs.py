@@ -59,6 +59,20 @@ def packs_dir() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[2] / "data" / "eval"
 
 
+def _copy_episodes(src: Dataset, rows: list[dict], out: Path) -> None:
+    """The episode files of ``rows`` (byte for byte) and their objects' folders, from ``src`` into ``out``."""
+    for r in rows:
+        dst = out / r["file"]
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src.episode_path(r["episode_id"]), dst)
+    for obj in sorted({r["object_id"] for r in rows}):
+        shutil.copytree(src.mesh_path(obj).parent, out / "objects" / obj, dirs_exist_ok=True)
+
+
+def _platform(meta: dict) -> str:
+    return str(meta.get("numeric_platform", "an unrecorded platform"))
+
+
 def write_pack(source: str | Path, out: str | Path) -> str:
     """Copy the evaluation splits of the dataset at ``source`` (episode files byte for byte, their
     object meshes) into a pack folder ``out``; return the pack's content hash."""
@@ -69,12 +83,7 @@ def write_pack(source: str | Path, out: str | Path) -> str:
     rows = [r for r in src.rows.values() if r["split"] in EVAL_SPLITS]
     if not rows:
         raise DatasetError(src.root / "manifest.csv", "split", f"no episodes of {', '.join(EVAL_SPLITS)}")
-    for r in rows:
-        dst = out / r["file"]
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src.episode_path(r["episode_id"]), dst)
-    for obj in sorted({r["object_id"] for r in rows}):
-        shutil.copytree(src.mesh_path(obj).parent, out / "objects" / obj)
+    _copy_episodes(src, rows, out)
     write_manifest(out / "manifest.csv", rows)
     meta = {k: v for k, v in src.meta.items() if k not in ("content_hash", "counts")}
     meta.update(eval_pack=True, source_content_hash=src.hash,
@@ -127,12 +136,8 @@ def with_committed_eval_splits(root: str | Path, name: str, out: str | Path) -> 
     if tmp.exists():
         shutil.rmtree(tmp)
     keep = [r for r in src.rows.values() if r["split"] not in EVAL_SPLITS]
-    for ds, rows in ((src, keep), (packed, list(packed.rows.values()))):
-        for r in rows:
-            (tmp / r["file"]).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(ds.episode_path(r["episode_id"]), tmp / r["file"])
-        for obj in sorted({r["object_id"] for r in rows}):
-            shutil.copytree(ds.mesh_path(obj).parent, tmp / "objects" / obj, dirs_exist_ok=True)
+    _copy_episodes(src, keep, tmp)
+    _copy_episodes(packed, list(packed.rows.values()), tmp)
     rows = keep + list(packed.rows.values())
     write_manifest(tmp / "manifest.csv", rows)
     meta = {**src.meta, "overlay_of": stamp,
@@ -146,27 +151,27 @@ def with_committed_eval_splits(root: str | Path, name: str, out: str | Path) -> 
     return out
 
 
-def compare_with_pack(root: str | Path, name: str) -> list[str]:
-    """For a suite generated here: the evaluation splits whose episodes differ from the committed
-    pack ``name`` (another CPU or library version can change the bytes), as lines to report; without a
+def compare_with_pack(root: str | Path, name: str, splits: tuple[str, ...] = EVAL_SPLITS) -> list[str]:
+    """For a suite generated here: those of ``splits`` whose episodes differ from the committed pack
+    ``name`` (another CPU or library version can change the bytes), as lines to report; without a
     pack, those that differ from what the committed leaderboard scored (:data:`SCORED_SPLITS`)."""
     pack = committed_pack(name)
     here = Dataset(root)
+    present = [s for s in splits if s in EVAL_SPLITS and s in here.splits()]
     if pack is None:
         scored = SCORED_SPLITS.get(name, {})
-        return [f"the '{s}' split generated here (on {here.meta.get('numeric_platform', 'an unrecorded platform')})"
-                f" is not the one the committed leaderboard scored ({scored[s][:12]}…, here "
-                f"{scored_split_hash(here, s)[:12]}…); rows on the two are not comparable — this machine "
-                "computes other bits (docs/design.md, 'Bit for bit, on which machines')"
-                for s in EVAL_SPLITS if s in scored and s in here.splits() and scored_split_hash(here, s) != scored[s]]
+        got = {s: scored_split_hash(here, s) for s in present if s in scored}
+        return [f"the '{s}' split generated here (on {_platform(here.meta)}) is not the one the committed "
+                f"leaderboard scored ({scored[s][:12]}…, here {h[:12]}…); rows on the two are not comparable — "
+                "this machine computes other bits (docs/design.md, 'Bit for bit, on which machines')"
+                for s, h in got.items() if h != scored[s]]
     pack_meta = json.loads((pack / "dataset.json").read_text())
     committed = pack_meta["split_hashes"]
-    where = (f"generated here on {here.meta.get('numeric_platform', 'an unrecorded platform')}, the pack on "
-             f"{pack_meta.get('numeric_platform', 'an unrecorded platform')}")
+    where = f"generated here on {_platform(here.meta)}, the pack on {_platform(pack_meta)}"
     return [f"the '{s}' split generated here (hash {here.split_hash(s)[:12]}…) differs from the committed one "
             f"({committed.get(s, '')[:12]}…, {pack}; {where}); results on the two are not comparable — the "
             "committed split is the benchmark's test set"
-            for s in EVAL_SPLITS if s in here.splits() and here.split_hash(s) != committed.get(s)]
+            for s in present if here.split_hash(s) != committed.get(s)]
 
 
 __all__ = ["EVAL_SPLITS", "PACK_HASHES", "SCORED_SPLITS", "committed_pack", "compare_with_pack", "packs_dir",
