@@ -97,8 +97,20 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     batch = R.shape[:-2]
     R = R.reshape(-1, 3, 3)
-    q = np.empty((R.shape[0], 4))
     tr = np.trace(R, axis1=1, axis2=2)
+    q = _shepperd_rows(R, tr) if len(R) < _SHEPPERD_VECTOR_FROM else _shepperd_vector(R, tr)
+    q = normalize(q)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return q.reshape(*batch, 4)
+
+
+# Below this many matrices the per-matrix loop is faster (fewer NumPy calls: 53 µs for one matrix
+# against 170 µs); above it the vectorised branches are (40: 250 → 180 µs; 4,000: 18 → 1.0 ms).
+_SHEPPERD_VECTOR_FROM = 16
+
+
+def _shepperd_rows(R: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    q = np.empty((R.shape[0], 4))
     for i, (m, t) in enumerate(zip(R, tr)):
         if t > 0:
             s = 2.0 * np.sqrt(t + 1.0)
@@ -112,9 +124,28 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
         else:
             s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
             q[i] = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = normalize(q)
-    q = np.where(q[:, :1] < 0, -q, q)
-    return q.reshape(*batch, 4)
+    return q
+
+
+def _shepperd_vector(R: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    """:func:`_shepperd_rows` without the loop, bit for bit: every branch is evaluated for every
+    matrix and the one Shepperd's rule picks is kept; each entry is a correctly rounded +, −, ×, ÷
+    or √ of the same operands in the same order, so it equals the per-matrix value (tested)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = R.reshape(-1, 9).T
+    d21, d02, d10 = m21 - m12, m02 - m20, m10 - m01
+    p01, p02, p12 = m01 + m10, m02 + m20, m12 + m21
+    q = np.empty((4, len(R), 4))
+    with np.errstate(invalid="ignore", divide="ignore"):  # the branches not taken may see √(<0) or ÷0
+        for k, (s, num) in enumerate((
+            (2.0 * np.sqrt(tr + 1.0), (None, d21, d02, d10)),
+            (2.0 * np.sqrt(1.0 + m00 - m11 - m22), (d21, None, p01, p02)),
+            (2.0 * np.sqrt(1.0 + m11 - m00 - m22), (d02, p01, None, p12)),
+            (2.0 * np.sqrt(1.0 + m22 - m00 - m11), (d10, p02, p12, None)),
+        )):
+            for c, num_c in enumerate(num):
+                q[k, :, c] = 0.25 * s if num_c is None else num_c / s
+    branch = np.where(tr > 0, 0, np.where((m00 > m11) & (m00 > m22), 1, np.where(m11 > m22, 2, 3)))
+    return q[branch, np.arange(len(R))]
 
 
 def matrix_to_rot6d(R: np.ndarray) -> np.ndarray:

@@ -72,3 +72,23 @@ def test_three_keypoint_round_trip_and_orientation_code(rng):
     Tn = G.keypoints_to_tcp(noisy)
     assert np.allclose(np.linalg.det(Tn[:, :3, :3]), 1.0)
     assert np.degrees(G.geodesic_angle(Tn[:, :3, :3], T[:, :3, :3])).max() < 10
+
+
+def test_the_vectorised_shepperd_branches_equal_the_per_matrix_ones_bit_for_bit(rng):
+    """matrix_to_quat switches from a per-matrix loop to vectorised branches above a batch size;
+    both must give the same bits (every generated episode and committed row depends on them),
+    including the branch boundaries: 180° turns about each axis, the identity, degenerate input."""
+    v = G.normalize(rng.normal(size=(3000, 3)))
+    R = np.concatenate([
+        G.axis_angle_to_matrix(rng.normal(size=(3000, 3)) * 2.0),
+        G.axis_angle_to_matrix(v * (np.pi - rng.uniform(0, 1e-6, (3000, 1)))),  # w ≈ 0: the three other branches
+        G.axis_angle_to_matrix(v * rng.uniform(0, 1e-7, (3000, 1))),
+        np.stack([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1]), np.zeros((3, 3)),
+                  np.full((3, 3), np.nan)]),
+        rng.normal(size=(500, 3, 3)),  # not rotations: every comparison of the rule is exercised
+    ])
+    tr = np.trace(R, axis1=1, axis2=2)
+    assert np.array_equal(G._shepperd_rows(R, tr), G._shepperd_vector(R, tr), equal_nan=True)
+    small, large = R[: G._SHEPPERD_VECTOR_FROM - 1], R[: 4 * G._SHEPPERD_VECTOR_FROM]
+    assert np.array_equal(G.matrix_to_quat(large)[: len(small)], G.matrix_to_quat(small))
+    assert np.array_equal(G.matrix_to_quat(large[3]), G.matrix_to_quat(large)[3])

@@ -61,3 +61,42 @@ def test_computed_plans_are_finite_proper_rotations_and_start_at_the_object(smok
         start = demo.object_pose_start[:3, 3]
         assert np.linalg.norm(plan.grasp_pose[:3, 3] - start) < 0.12  # the grasp is on the object
         assert 0.0 <= plan.info["ik_reachable_share"] <= 1.0
+
+
+def test_the_batched_finite_difference_gradient_follows_scipys_own_path_bit_for_bit(monkeypatch):
+    """``computed`` refines orientations by L-BFGS-B with scipy's finite-difference gradient, every
+    point of which it evaluates in one vectorised call (``workers=batched_map``). The optimiser must
+    take exactly the steps it takes when scipy calls the objective point by point."""
+    import h2g_bench.methods.computed as computed
+    from h2g_bench.geometry import axis_angle_to_matrix, make_pose
+
+    rng = np.random.default_rng(3)
+    n = 23
+    R0 = axis_angle_to_matrix(rng.normal(size=(n, 3)))
+    pos = rng.normal(size=(n, 3)) * 0.1
+    O_t = make_pose(axis_angle_to_matrix(rng.normal(size=(n, 3))), rng.normal(size=(n, 3)) * 0.1)
+    args = (R0, pos, O_t, axis_angle_to_matrix(rng.normal(size=3)), rng.normal(size=3) * 0.05,
+            computed.ComputedConfig())
+    batched = computed.ComputedMethod._refine(*args)
+    monkeypatch.setattr(computed, "batched_map", lambda batch_fn: lambda fun, points: list(map(fun, points)))
+    one_by_one = computed.ComputedMethod._refine(*args)
+    assert np.array_equal(batched, one_by_one)
+    assert not np.array_equal(batched, R0)  # it did refine
+
+
+def test_batched_map_gives_minimize_the_same_path_as_pointwise_calls():
+    from scipy.optimize import minimize
+
+    from h2g_bench.batched_map import batched_map
+
+    c = np.random.default_rng(0).normal(size=7)
+
+    def f_batch(X):  # each row by the same elementwise operations and last-axis sums as alone
+        return np.sum(np.tanh(X * c) ** 2, axis=1) + np.sum((X[:, 1:] * X[:, :-1] - 0.3) ** 2, axis=1)
+
+    def f(x):
+        return float(f_batch(x[None])[0])
+
+    plain = minimize(f, np.ones(7), method="L-BFGS-B")
+    fast = minimize(f, np.ones(7), method="L-BFGS-B", options={"workers": batched_map(f_batch)})
+    assert np.array_equal(plain.x, fast.x) and (plain.nit, plain.nfev) == (fast.nit, fast.nfev)

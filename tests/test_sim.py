@@ -347,3 +347,13 @@ def test_an_ik_retry_budget_bounds_what_an_unreachable_plan_costs_and_changes_no
         np.testing.assert_array_equal(o_free.trajectory[k], o_cap.trajectory[k])
     with pytest.raises(ValueError, match="ik_retry_budget"):
         gym.make("H2G-Place-v0", dataset=smoke_root, ik_retry_budget=-1)
+
+
+def test_the_ik_solve_is_numpys_solve_bit_for_bit():
+    from h2g_bench.sim.kinematics import solve_damped
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        J = rng.normal(size=(6, 6)) * rng.uniform(0.01, 3)
+        A, b = J @ J.T + 1e-3 * np.eye(6), rng.normal(size=6)
+        assert np.array_equal(solve_damped(A, b), np.linalg.solve(A, b))

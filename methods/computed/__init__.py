@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
+from h2g_bench.batched_map import batched_map
 from h2g_bench.data.schema import Demo
 from h2g_bench.geometry import (
     axis_angle_to_matrix,
@@ -160,21 +161,29 @@ class ComputedMethod(BaseMethod):
         n = len(R0)
         free = slice(1, n - 1)
 
-        def unpack(x):
-            R = R0.copy()
-            R[free] = axis_angle_to_matrix(x.reshape(-1, 3)) @ R0[free]
+        def unpack(X: np.ndarray) -> np.ndarray:
+            """(B, 3·(n−2)) rotation vectors → (B, n, 3, 3): the free frames turned, the ends kept."""
+            R = np.broadcast_to(R0, (len(X), *R0.shape)).copy()
+            R[:, free] = axis_angle_to_matrix(X.reshape(len(X), -1, 3)) @ R0[free]
             return R
 
-        def loss(x):
-            R = unpack(x)
-            logs = matrix_to_axis_angle(np.swapaxes(R[:-1], 1, 2) @ R[1:])
-            smooth = np.sum((logs[:-1] - logs[1:]) ** 2)
-            Ro = R[free] @ R_rel.T
-            t_o = pos[free] - np.einsum("nij,j->ni", R[free], d_rel)
-            track = np.sum((O_t[free, :3, 3] - t_o) ** 2) + cfg.lam_track_ori * np.sum(
-                geodesic_angle(O_t[free, :3, :3], Ro) ** 2)
+        def losses(X: np.ndarray) -> np.ndarray:
+            """The objective at each row of X. Evaluated row by row or batched, the same bits: the
+            finite-difference gradient evaluates all its points in one call (:func:`batched_map`)."""
+            B = len(X)
+            R = unpack(X)
+            logs = matrix_to_axis_angle(np.swapaxes(R[:, :-1], -1, -2) @ R[:, 1:])
+            smooth = np.sum(((logs[:, :-1] - logs[:, 1:]) ** 2).reshape(B, -1), axis=1)
+            Ro = R[:, free] @ R_rel.T
+            t_o = pos[free] - np.einsum("bnij,j->bni", R[:, free], d_rel)
+            track = np.sum(((O_t[free, :3, 3] - t_o) ** 2).reshape(B, -1), axis=1) + cfg.lam_track_ori * np.sum(
+                geodesic_angle(O_t[free, :3, :3], Ro) ** 2, axis=1)
             return cfg.lam_smooth_ori * smooth + track
 
+        def loss(x: np.ndarray) -> float:
+            return float(losses(x[None])[0])
+
         x0 = np.zeros(3 * (n - 2))
-        res = minimize(loss, x0, method="L-BFGS-B", options={"maxiter": cfg.max_refine_iters})
-        return unpack(res.x if res.fun <= loss(x0) else x0)
+        res = minimize(loss, x0, method="L-BFGS-B",
+                       options={"maxiter": cfg.max_refine_iters, "workers": batched_map(losses)})
+        return unpack((res.x if res.fun <= loss(x0) else x0)[None])[0]
