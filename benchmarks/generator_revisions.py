@@ -82,7 +82,7 @@ def main() -> None:
         cpu = sum(rec["seconds"] for rec in recs)
         replaced = sum(rec["rejected"].get("object replaced", 0) for rec in recs)
         print(f"{label:22s} {len(rows):5d} {share['flip']:5.1f}% {share['in_plane']:7.1f}% {share['transfer']:7.1f}% "
-              f"{med:>9s} {sim.mean():8.3f} {np.median(sim):7.3f} {fails:6.1f}% {cpu / n:6.1f} {replaced:8d}", flush=True)
+              f"{med:>9s} {sim.mean():8.4f} {np.median(sim):7.4f} {fails:6.1f}% {cpu / n:6.1f} {replaced:8d}", flush=True)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,8 @@ import numpy as np
 
 
 def batched_map(batch_fn: Callable[[np.ndarray], np.ndarray]) -> Callable[[Any, Iterable[np.ndarray]], list[np.ndarray]]:
-    """``workers=`` for scipy: ``batch_fn`` (B, n) → (B,) stands in for the objective on all points.
+    """``workers=`` for scipy: ``batch_fn`` (B, n) → (B,) (a scalar objective, ``minimize``) or
+    (B, m) (residuals, ``least_squares``) stands in for the function on all points.
 
     ``batch_fn`` must compute each row exactly as it would alone: elementwise operations, sums
     along a row, products of small stacked matrices; not a BLAS product across the batch axis

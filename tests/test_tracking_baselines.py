@@ -38,6 +38,35 @@ def test_the_track_lift_recovers_a_rotation_from_clean_tracks(smoke):
     assert np.linalg.norm(est[:, :3, 3] - poses[:, :3, 3], axis=1).max() < 0.015  # depth: the weakest direction
 
 
+def _fits_batched_and_pointwise_agree(demo, monkeypatch) -> None:
+    import h2g_bench.methods.common.tracking as tracking
+
+    frames = np.arange(0, 25)
+    fast = [track_object_poses(demo, frames, use_depth=d) for d in (True, False)]
+    with monkeypatch.context() as m:
+        m.setattr(tracking, "batched_map", lambda batch_fn: lambda fun, points: list(map(fun, points)))
+        slow = [track_object_poses(demo, frames, use_depth=d) for d in (True, False)]
+    assert all(np.array_equal(a, b) for a, b in zip(fast, slow))
+    assert not np.array_equal(fast[0][-1], fast[0][0])  # the object moved, the fit ran
+
+
+def test_the_batched_jacobian_gives_the_pose_fit_its_pointwise_path_bit_for_bit(smoke, monkeypatch):
+    """The pose fit evaluates its finite-difference points in one vectorised call; every lifted pose
+    must be what scipy computes calling the residual point by point."""
+    _fits_batched_and_pointwise_agree(smoke.demo(smoke.episode_ids("test")[0]), monkeypatch)
+
+
+@pytest.mark.slow
+def test_the_batched_jacobian_agrees_with_depth_readings_too(monkeypatch):
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.synth.suites import ensure_suite
+
+    ds = Dataset(ensure_suite("smoke", workers=1, progress=False, revision=4))
+    demo = ds.demo(ds.episode_ids("test")[0])
+    assert demo.object_tracks_depth is not None
+    _fits_batched_and_pointwise_agree(demo, monkeypatch)
+
+
 def test_a_long_steady_rotation_stays_a_proper_rotation(smoke):
     ep = smoke.load(smoke.episode_ids("test")[0])
     O1 = ep.object_pose_start

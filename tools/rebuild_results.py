@@ -11,7 +11,14 @@ resumed, or spread over several sittings:
   episode file or checkpoint changed; the rows it sets aside (``*.jsonl.stale``) are removed after,
   since git keeps the old rows.
 
-Usage: python tools/rebuild_results.py [--revision N] [--only train|runs|leaderboard] [--dry-run]
+Usage: python tools/rebuild_results.py [--revision N] [--only train|runs|leaderboard] [--train-jobs 2] [--dry-run]
+
+``--train-jobs 2`` trains two checkpoints at once, each on one thread (an ablation that reuses
+CosmoH2G's Stage I waits for it): on 2 cores one training step takes 0.65 s on one thread against
+0.42 s on two, so two one-thread trainings finish 1.2× sooner than the same two one after the other
+(measured on the Stage II network of the `cpu` preset). The weights differ from a two-thread training
+(a reduction split over other threads rounds otherwise); each checkpoint's provenance records its
+``torch_threads``. The tool prints what each step took at the end.
 
 The commands are those of ``leaderboard/README.md``; keep the two lists equal.
 """
@@ -20,8 +27,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 CK = "methods/cosmoh2g/checkpoints"
@@ -55,10 +64,59 @@ RUNS = [
 RUNS_DIR = Path("leaderboard/runs")
 
 
-def sh(cmd: list[str], dry: bool) -> None:
+TIMES: list[tuple[str, float]] = []  # (step, wall seconds), printed at the end
+
+
+def sh(cmd: list[str], dry: bool, label: str = "") -> None:
     print("+", " ".join(cmd), flush=True)
     if not dry:
+        t = time.perf_counter()
         subprocess.run(cmd, check=True)
+        TIMES.append((label or " ".join(cmd[1:4]), time.perf_counter() - t))
+
+
+def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dry: bool) -> None:
+    """Run training commands ``(label, cmd, depends_on_label)``, ``n_parallel`` at a time, each with
+    ``cores // n_parallel`` threads; a job starts once the job it depends on has finished."""
+    if n_parallel <= 1:
+        for label, cmd, _ in jobs:
+            sh(cmd, dry, label)
+        return
+    threads = str(max(1, (os.cpu_count() or 2) // n_parallel))
+    env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
+    waiting, running, done = list(jobs), {}, set()
+    while waiting or running:
+        for job in list(waiting):
+            label, cmd, dep = job
+            if len(running) < n_parallel and (dep is None or dep in done or dep not in {j[0] for j in jobs}):
+                print(f"+ [{threads} thread(s)]", " ".join(cmd), flush=True)
+                waiting.remove(job)
+                running[label] = (None if dry else subprocess.Popen(cmd, env=env), time.perf_counter())
+        if not running:  # only jobs whose dependency failed are left
+            raise SystemExit(f"cannot start {[j[0] for j in waiting]}: what they depend on did not finish")
+        time.sleep(0 if dry else 5)
+        for label, (proc, t0) in list(running.items()):
+            code = 0 if proc is None else proc.poll()
+            if code is None:
+                continue
+            del running[label]
+            if code:
+                for other, _ in running.values():
+                    if other is not None:
+                        other.wait()
+                raise SystemExit(f"training {label} failed (exit {code}); rerun to resume")
+            done.add(label)
+            if proc is not None:
+                TIMES.append((f"train {label}", time.perf_counter() - t0))
+
+
+def print_times(started: float) -> None:
+    if not TIMES:
+        return
+    print(f"\n{'step':60s} {'wall':>9s}")
+    for label, sec in TIMES:
+        print(f"{label:60s} {sec / 60:8.1f}m")
+    print(f"{'all (wall, from the start)':60s} {(time.perf_counter() - started) / 60:8.1f}m")
 
 
 def main() -> int:
@@ -66,28 +124,37 @@ def main() -> int:
     ap.add_argument("--revision", type=int, default=None, help="generator revision (default: the current one)")
     ap.add_argument("--only", choices=("data", "train", "runs", "leaderboard"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--train-jobs", type=int, default=1, help="checkpoints trained at once (threads split between them)")
     ap.add_argument("--dry-run", action="store_true")
     a = ap.parse_args()
 
     from h2g_bench.data.io import Dataset
-    from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite
+    from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite, suite_root
 
+    started = time.perf_counter()
     rev = GENERATOR_REVISION if a.revision is None else a.revision
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]
     suite = ["--suite", "mini", "--data-revision", str(rev)]
     steps = [a.only] if a.only else ["data", "train", "runs", "leaderboard"]
     if "data" in steps:
-        sh([*cli, "data", "generate", *suite, "--workers", str(a.workers)], a.dry_run)
-    ds = Dataset(ensure_suite("mini", revision=rev, workers=a.workers))
-    train_hash = ds.split_hash("train")
+        sh([*cli, "data", "generate", *suite, "--workers", str(a.workers)], a.dry_run, "data generate")
+    root = suite_root("mini", revision=rev)
+    if a.dry_run and not (root / "dataset.json").exists():
+        train_hash = None  # a dry run generates nothing: every checkpoint counts as stale
+    else:
+        train_hash = Dataset(ensure_suite("mini", revision=rev, workers=a.workers)).split_hash("train")
     if "train" in steps:
+        jobs = []
         for method, out, extra in TRAIN:
             prov = Path(out) / "provenance.json"
             if prov.exists() and json.loads(prov.read_text()).get("split_hash") == train_hash:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
-            sh([*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet", *extra],
-               a.dry_run)
+            dep = next((m for m, o, _ in TRAIN if "--stage1-from" in extra and o == extra[extra.index("--stage1-from") + 1]),
+                       None)
+            jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
+                                  *extra], dep))
+        train_all(jobs, a.train_jobs, a.dry_run)
     if "runs" in steps:
         for method, split, label, sets in RUNS:
             cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),
@@ -96,7 +163,7 @@ def main() -> int:
                 cmd += ["--set", s]
             if label:
                 cmd += ["--label", label]
-            sh(cmd, a.dry_run)
+            sh(cmd, a.dry_run, f"run {label or method} {split}")
         from h2g_bench.run_files import STALE_SUFFIXES
 
         stale = sorted(f for f in (RUNS_DIR / "mini").iterdir() if f.name.endswith(STALE_SUFFIXES))
@@ -107,6 +174,7 @@ def main() -> int:
     if "leaderboard" in steps:
         sh([*cli, "leaderboard", "--runs", str(RUNS_DIR), "--out", "leaderboard"], a.dry_run)
         sh([*cli, "data", "stats", *suite, "--png", "leaderboard/dataset_mini.png"], a.dry_run)
+    print_times(started)
     return 0
 
 

@@ -155,7 +155,8 @@ class SequenceMethod(LearnedMethod):
         curve, record the report (and the networks ``reused`` from elsewhere) in the provenance."""
         cfg = self.config
         workdir = Path(workdir) if workdir is not None else Path(".cache") / "train" / self.name
-        report: dict[str, Any] = {"train_episodes": n_episodes, "stages": {}}
+        # the thread count is part of what reproduces the weights: a reduction split over other threads rounds otherwise
+        report: dict[str, Any] = {"train_episodes": n_episodes, "torch_threads": torch.get_num_threads(), "stages": {}}
         logs = {}
         for run in runs:
             ema, res = train(getattr(self, run.attr), run.loss, steps=run.steps, lr=cfg.lr, seed=cfg.seed + run.stream,

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
+from h2g_bench.batched_map import batched_map
 from h2g_bench.geometry import axis_angle_to_matrix, make_pose, project_to_so3, transform_points
 from h2g_bench.sim.cameras import project
 
@@ -60,12 +61,16 @@ def track_object_poses(demo, frames: np.ndarray, tracks: np.ndarray | None = Non
             has_d = np.isfinite(d)
             d_scale = f_px / np.where(has_d, d, 1.0)[has_d]  # pixels per metre of depth at each reading
 
-            def residual(x, Xm=Xm, obs=obs, T0=T0, d=d, has_d=has_d, d_scale=d_scale):
-                Tn = make_pose(axis_angle_to_matrix(x[:3]) @ T0[:3, :3], T0[:3, 3] + x[3:])
+            def residuals(X, Xm=Xm, obs=obs, T0=T0, d=d, has_d=has_d, d_scale=d_scale):
+                """(B, 6) pose corrections → (B, m) residuals, each row as it is computed alone
+                (the finite-difference Jacobian evaluates its 6 points in one call)."""
+                Tn = make_pose(axis_angle_to_matrix(X[:, :3]) @ T0[:3, :3], T0[:3, 3] + X[:, 3:])
                 pix, z = project(transform_points(Tn, Xm), K, T_wc)
-                return np.concatenate([(pix - obs).ravel(), (z[has_d] - d[has_d]) * d_scale, w * x])
+                return np.concatenate([(pix - obs).reshape(len(X), -1), (z[:, has_d] - d[has_d]) * d_scale, w * X],
+                                      axis=1)
 
-            x = least_squares(residual, np.zeros(6), loss="soft_l1", f_scale=huber_px, max_nfev=60).x
+            x = least_squares(lambda x, f=residuals: f(x[None])[0], np.zeros(6), loss="soft_l1", f_scale=huber_px,
+                              max_nfev=60, workers=batched_map(residuals)).x
             # re-orthonormalised: the constant-velocity product R_n R_{n-1}ᵀ R_n would otherwise
             # amplify rounding error geometrically over a long sequence
             Tn = make_pose(project_to_so3(axis_angle_to_matrix(x[:3]) @ T0[:3, :3]), T0[:3, 3] + x[3:])
