@@ -236,3 +236,20 @@ def test_a_placed_flip_starts_on_a_face_it_can_be_flipped_from(box, monkeypatch)
         with pytest.raises(gen.Rejected):
             gen._plan_task(asset, hand, "flip", 0.1, np.random.default_rng(seed), cfg)
     assert set(started) == {2, 3}  # faces 0 and 1 are the likelier rest (p 0.32 each), never drawn
+
+
+def test_lines_cast_together_find_each_lines_chord_as_when_cast_alone():
+    """grasp_through casts its 75 lines in one ray query; each line's chord must be the one a query
+    of that line alone finds, on a non-convex object whose lines cross it more than once."""
+    from h2g_bench.geometry import normalize
+    from h2g_bench.synth.hand_first import _chords
+
+    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.04, height=0.03)
+    rng = np.random.default_rng(0)
+    centres, xs = rng.normal(size=(60, 3)) * 0.025, normalize(rng.normal(size=(60, 3)))
+    together = _chords(ring, centres, xs)
+    alone = [_chords(ring, c[None], x[None])[0] for c, x in zip(centres, xs)]
+    assert sum(h is not None for h in together) > 20
+    for a, b in zip(together, alone):
+        assert (a is None) == (b is None)
+        assert a is None or all(np.array_equal(p, q) for p, q in zip(a, b))

@@ -89,18 +89,29 @@ def flip_axes(points: np.ndarray, R_start: np.ndarray, R_end: np.ndarray, max_sp
     return [axes[i] for i in order if spans[i] <= max_span]
 
 
-def _chord(obj_mesh, centre: np.ndarray, x: np.ndarray, reach: float = 0.3):
-    """The object's entry and exit points (with their face normals) on the line through ``centre``
-    along ``x``: of the line's inside segments, the one whose midpoint is nearest ``centre``."""
-    origin = centre - reach * x
-    locs, _, tri = obj_mesh.ray.intersects_location(origin[None], x[None], multiple_hits=True)
-    if len(locs) < 2:
-        return None
-    order = np.argsort((locs - origin) @ x)
-    locs, tri = locs[order], tri[order]
-    pairs = [(i, i + 1) for i in range(0, len(locs) - 1, 2)]  # entry, exit, entry, exit, ...
-    i, j = min(pairs, key=lambda p: np.linalg.norm(0.5 * (locs[p[0]] + locs[p[1]]) - centre))
-    return locs[i], obj_mesh.face_normals[tri[i]], locs[j], obj_mesh.face_normals[tri[j]]
+def _chords(obj_mesh, centres: np.ndarray, xs: np.ndarray, reach: float = 0.3) -> list[tuple | None]:
+    """Per line through ``centres[k]`` along ``xs[k]``: the object's entry and exit points (with their
+    face normals) of the line's inside segment whose midpoint is nearest the centre, or None.
+
+    All lines are cast in one call (a hand-first grasp tries 75 of them; one call each spent most of
+    its time in the ray caster's per-call set-up); each line's hits are then taken in the order one
+    call for that line alone returns them, so the result is the same, line by line.
+    """
+    origins = centres - reach * xs
+    locs, ray, tri = obj_mesh.ray.intersects_location(origins, xs, multiple_hits=True)
+    out: list[tuple | None] = []
+    for k in range(len(centres)):
+        sel = np.flatnonzero(ray == k)
+        if len(sel) < 2:
+            out.append(None)
+            continue
+        lk, tk = locs[sel], tri[sel]
+        order = np.argsort((lk - origins[k]) @ xs[k])
+        lk, tk = lk[order], tk[order]
+        pairs = [(i, i + 1) for i in range(0, len(lk) - 1, 2)]  # entry, exit, entry, exit, ...
+        i, j = min(pairs, key=lambda p: np.linalg.norm(0.5 * (lk[p[0]] + lk[p[1]]) - centres[k]))
+        out.append((lk[i], obj_mesh.face_normals[tk[i]], lk[j], obj_mesh.face_normals[tk[j]]))
+    return out
 
 
 def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: np.ndarray,
@@ -115,24 +126,26 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     z = normalize(z - np.dot(z, x) * x)
     cone = np.arctan(FRICTION)
     best = None
+    lines = []  # (closing axis, line centre), in the order the search prefers on ties
     for roll in np.radians(np.linspace(-rolls_deg, rolls_deg, steps)):
         xr = axis_angle_to_matrix(z * roll) @ x
         y = np.cross(z, xr)
-        for shift in np.linspace(-shifts_m, shifts_m, 5):
-            hit = _chord(obj_mesh, centre + shift * y, xr)
-            if hit is None:
-                continue
-            p1, n1, p2, n2 = hit
-            w = float(np.linalg.norm(p2 - p1))
-            if not 0.008 <= w <= UMI.max_width - 0.004:
-                continue
-            a = max(np.arccos(np.clip(np.dot(-n1, xr), -1, 1)), np.arccos(np.clip(np.dot(n2, xr), -1, 1)))
-            if a > cone:
-                continue
-            mid = 0.5 * (p1 + p2)
-            key = (round(float(np.linalg.norm(mid - centre)), 3), a)
-            if best is None or key < best[0]:
-                best = (key, xr, p1, n1, p2, n2, w, a)
+        lines += [(xr, centre + shift * y) for shift in np.linspace(-shifts_m, shifts_m, 5)]
+    hits = _chords(obj_mesh, np.stack([c for _, c in lines]), np.stack([a for a, _ in lines]))
+    for (xr, _), hit in zip(lines, hits):
+        if hit is None:
+            continue
+        p1, n1, p2, n2 = hit
+        w = float(np.linalg.norm(p2 - p1))
+        if not 0.008 <= w <= UMI.max_width - 0.004:
+            continue
+        a = max(np.arccos(np.clip(np.dot(-n1, xr), -1, 1)), np.arccos(np.clip(np.dot(n2, xr), -1, 1)))
+        if a > cone:
+            continue
+        mid = 0.5 * (p1 + p2)
+        key = (round(float(np.linalg.norm(mid - centre)), 3), a)
+        if best is None or key < best[0]:
+            best = (key, xr, p1, n1, p2, n2, w, a)
     if best is None:
         return None
     _, x, p1, n1, p2, n2, w, a = best
