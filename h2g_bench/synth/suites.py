@@ -92,7 +92,10 @@ REVISIONS: dict[int, GeneratorConfig] = {
 #    object at least 45°; a slot's first 4 takes ask for its own motion, and the objects that can be
 #    flipped (ObjectAsset.can_flip: 26 of mini's 40 evaluation objects, 197 of its 302 cases) are asked
 #    for 60 % flips, those that cannot for none, so that the suite asks motion_mix's 40 %
-#    (docs/data.md: flips 4.8 % → 30.1 % of mini's test split, 30–36 % of every split).
+#    (docs/data.md: flips 4.8 % → 30.1 % of mini's test split, 30–36 % of every split). The operator
+#    imitates the hand's contact centre within 7 mm (revision 3: 8): with observed poses and 40 % flips,
+#    8 mm left the retained pairs at 0.9543 / 0.9575 (24 training objects), 7 mm brings them to the
+#    paper's 0.957 / 0.958 (0.9576 / 0.9588) with every slot filled; 6 mm overshoots (docs/data.md).
 #    Measured on revision 3 (the 8 evaluation objects test-000…007, 64 cases,
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
 #    validation_replay="as_run" kept 63 cases (one left empty: the fixed split sizes fail), 3.2 %
@@ -102,7 +105,7 @@ DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
                min_displacement=0.14, validation_replay="as_run", object_pose_observation="tracked",
                track_points=256, track_depth=True, compact_tracks=True, compact_hand=True,
                flip_grasps="placed", flip_grasp_tries=12, slot_motion_takes=4, flip_capable_share=0.6,
-               flip_min_tilt_deg=45.0),
+               flip_min_tilt_deg=45.0, max_centre_offset=0.007),
 }
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
