@@ -80,7 +80,7 @@ def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dr
     ``cores // n_parallel`` threads; a job starts once the job it depends on has finished."""
     if n_parallel <= 1:
         for label, cmd, _ in jobs:
-            sh(cmd, dry, label)
+            sh(cmd, dry, f"train {label}")
         return
     threads = str(max(1, (os.cpu_count() or 2) // n_parallel))
     env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
