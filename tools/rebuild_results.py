@@ -1,9 +1,12 @@
 """Rebuild every committed result on one generator revision: the `mini` dataset → the shipped CPU
 checkpoints → every leaderboard row → the tables.
 
-Run from the repository root. Each step skips what is already current, so the rebuild (about 4–5 hours
-on 2 cores: generation ~20–35 min, training ~160 min, evaluation ~90 min) can be interrupted and
-resumed, or spread over several sittings:
+Run from the repository root. Each step skips what is already current, so the rebuild can be
+interrupted and resumed, or spread over several sittings. On 2 cores it took about 4.5 hours on revision
+3 (generation ~25 min; training 140 min, the sum of the checkpoints' own ``seconds``; evaluation 89 min
+of episode time over 2 workers, from the committed rows); the plan speed-ups of 2026-12-18 take about
+15 min off the evaluation and ``--train-jobs 2`` about 20 min off the training (estimates, not yet a
+measured rebuild):
 
 - a checkpoint is current when its ``provenance.json`` names the dataset's training split
   (``split_hash``); an interrupted training resumes from its ``train_state``;
