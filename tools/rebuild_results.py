@@ -87,11 +87,12 @@ def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dr
         return
     threads = str(max(1, (os.cpu_count() or 2) // n_parallel))
     env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
-    waiting, running, done = list(jobs), {}, set()
+    waiting, running = list(jobs), {}
+    done = {d for _, _, d in jobs} - {label for label, _, _ in jobs}  # dependencies already current
     while waiting or running:
         for job in list(waiting):
             label, cmd, dep = job
-            if len(running) < n_parallel and (dep is None or dep in done or dep not in {j[0] for j in jobs}):
+            if len(running) < n_parallel and (dep is None or dep in done):
                 print(f"+ [{threads} thread(s)]", " ".join(cmd), flush=True)
                 waiting.remove(job)
                 running[label] = (None if dry else subprocess.Popen(cmd, env=env), time.perf_counter())
@@ -153,8 +154,7 @@ def main() -> int:
             if prov.exists() and json.loads(prov.read_text()).get("split_hash") == train_hash:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
-            dep = next((m for m, o, _ in TRAIN if "--stage1-from" in extra and o == extra[extra.index("--stage1-from") + 1]),
-                       None)
+            dep = next((m for m, o, _ in TRAIN if o in extra), None)  # the checkpoint its --stage1-from names
             jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
                                   *extra], dep))
         train_all(jobs, a.train_jobs, a.dry_run)
