@@ -32,7 +32,7 @@ def _revision(a: argparse.Namespace) -> int:
         raise CLIError(f"unknown --data-revision {rev}; known: {', '.join(map(str, REVISIONS))}, "
                        f"drafts: {', '.join(map(str, DRAFT_REVISIONS)) or 'none'}")
     if rev in DRAFT_REVISIONS:
-        print(f"[h2g-bench] generator revision {rev} is a draft (issue 19): its preset may change before it "
+        print(f"[h2g-bench] generator revision {rev} is a draft: its preset may change before it "
               "becomes the default; results on it are not comparable across commits", file=sys.stderr)
     return rev
 
@@ -227,12 +227,6 @@ def cmd_run(a: argparse.Namespace) -> int:
     stale = stale_warning(method, ds)
     if stale:
         print(f"h2g-bench: warning: {stale}", file=sys.stderr)
-    if not a.dataset and not ds.meta.get("eval_pack"):  # a suite generated here: is it the committed test set?
-        from h2g_bench.synth.eval_packs import compare_with_pack
-        from h2g_bench.synth.suites import pack_name
-
-        for line in compare_with_pack(root, pack_name(a.suite, a.data_seed, _revision(a)), splits=(a.split,)):
-            print(f"h2g-bench: warning: {line}", file=sys.stderr)
     episodes = ds.episode_ids(a.split, include_flagged=False)
     if a.limit:
         episodes = episodes[: a.limit]

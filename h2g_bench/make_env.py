@@ -33,7 +33,8 @@ def make_place_env(*, dataset: Any = None, suite: str = "mini", data_seed: int =
 
 
 def cached_suite(suite: str, data_seed: int = 0, data_revision: int | None = None, split: str | None = None):
-    """The folder of a generated suite (for an evaluation ``split``, else the committed eval pack);
+    """The folder of a generated suite (for an evaluation ``split`` with the committed eval pack's
+    evaluation splits, or the pack alone where the suite is not generated here);
     a clear error with the command to run where neither is here."""
     from h2g_bench.synth.suites import GENERATOR_REVISION, SUITES, eval_dataset, generator_config, suite_root
 
@@ -42,7 +43,7 @@ def cached_suite(suite: str, data_seed: int = 0, data_revision: int | None = Non
     revision = GENERATOR_REVISION if data_revision is None else data_revision
     generator_config(revision)  # an unknown revision is an error here too
     root = suite_root(suite, data_seed, revision)
-    if split is not None and not (root / "dataset.json").exists():
+    if split is not None:  # for an evaluation split, the committed pack's bytes (suites.served_suite)
         root = eval_dataset(suite, data_seed, revision, split) or root
     if not (root / "dataset.json").exists():
         extra = (f" --data-seed {data_seed}" if data_seed else "") + (

@@ -146,3 +146,24 @@ def test_the_served_suite_trains_on_what_was_generated_here_and_evaluates_on_the
         assert with_committed_eval_splits(smoke_generated, NAME, tmp_path / "served") == served.root
         assert (served.root / "dataset.json").stat().st_mtime_ns == stamp
     assert with_committed_eval_splits(committed_pack(NAME), NAME, tmp_path / "p") == committed_pack(NAME)
+
+
+def test_by_default_a_suite_generated_here_is_evaluated_on_the_committed_splits(smoke_generated, capsys):
+    """ensure_suite (the CLI's run) and gym.make's cached_suite serve the pack's evaluation bytes for an
+    evaluation split and what was generated here for training; a difference is reported, not used."""
+    from h2g_bench.make_env import cached_suite
+    from h2g_bench.synth.suites import ensure_suite
+
+    pack, here = Dataset(committed_pack(NAME)), Dataset(smoke_generated)
+    differs = any(here.split_hash(s) != pack.split_hash(s) for s in EVAL_SPLITS)
+    capsys.readouterr()
+    for served in (ensure_suite("smoke", workers=1, progress=False, split="test"),
+                   cached_suite("smoke", split="viewpoint")):
+        ds = Dataset(served)
+        assert all(ds.split_hash(s) == pack.split_hash(s) for s in EVAL_SPLITS)
+        assert ds.split_hash("train") == here.split_hash("train")
+        assert (served != smoke_generated) == differs
+    err = capsys.readouterr().err
+    assert ("evaluating on the committed split" in err) == differs
+    assert ensure_suite("smoke", workers=1, progress=False) == smoke_generated  # training: the suite as generated
+    assert ensure_suite("smoke", workers=1, progress=False, split="train") == smoke_generated

@@ -1,5 +1,7 @@
 """H2G-Synth: determinism, validity, splits, calibration and the oracle-feasibility definition."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -221,11 +223,14 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
 
     assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
     assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
-    # the options measured against revision 3 and not (yet) adopted are off in every listed revision
-    assert all(c.flip_face == "random" and c.slot_motion_takes == 0 and c.validation_replay == "seed0"
-               for c in REVISIONS.values())
+    # flip_face="fitting" was measured against revision 3 and not adopted; revision 4 took the slot's
+    # own motion for 4 takes and the as-run validation replay
+    assert all(c.flip_face == "random" for c in REVISIONS.values())
+    assert [c.slot_motion_takes for c in REVISIONS.values()] == [0, 0, 4]
+    assert [c.validation_replay for c in REVISIONS.values()] == ["seed0", "seed0", "as_run"]
     assert generator_config() == REVISIONS[GENERATOR_REVISION]
     assert suite_root("mini", 0, 3).name == "h2g-synth-mini-v1-g3-seed0"
+    assert suite_root("mini", 0, 4).name == "h2g-synth-mini-v1-g4-seed0"  # listed: its preset is final
     assert suite_root("mini", 0, 2) != suite_root("mini", 0, 3)
     with pytest.raises(ValueError, match="unknown generator revision 9"):
         ensure_suite("smoke", revision=9)
@@ -234,21 +239,22 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
 def test_a_draft_revision_is_opt_in_and_its_cache_folder_names_its_preset(monkeypatch):
     from h2g_bench.synth import suites
 
+    draft = replace(suites.REVISIONS[4], min_displacement=0.15, displacement_range=(0.2, 0.3))
+    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {5: draft})
     assert suites.GENERATOR_REVISION not in suites.DRAFT_REVISIONS
-    assert suites.generator_config(4) == suites.DRAFT_REVISIONS[4]
-    name = suites.suite_root("mini", 0, 4).name
-    assert name.startswith("h2g-synth-mini-v1-g4-draft-") and name.endswith("-seed0")
-    changed = {**suites.DRAFT_REVISIONS, 4: GeneratorConfig(min_displacement=0.15, displacement_range=(0.2, 0.3))}
-    monkeypatch.setattr(suites, "DRAFT_REVISIONS", changed)
-    assert suites.suite_root("mini", 0, 4).name != name  # an edited draft never reuses a stale cache
+    assert suites.generator_config(5) == draft
+    name = suites.suite_root("mini", 0, 5).name
+    assert name.startswith("h2g-synth-mini-v1-g5-draft-") and name.endswith("-seed0")
+    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {5: replace(draft, min_displacement=0.16)})
+    assert suites.suite_root("mini", 0, 5).name != name  # an edited draft never reuses a stale cache
 
 
 def test_revision_4_targets_lie_at_least_twice_the_success_radius_away_inside_the_workspace():
     from h2g_bench.metrics import SR_FRACTION, TABLE_WIDTH
     from h2g_bench.synth.generator import _target_in_workspace
-    from h2g_bench.synth.suites import DRAFT_REVISIONS
+    from h2g_bench.synth.suites import REVISIONS
 
-    cfg = DRAFT_REVISIONS[4]
+    cfg = REVISIONS[4]
     assert cfg.min_displacement >= 2 * SR_FRACTION * TABLE_WIDTH
     rng = np.random.default_rng(0)
     kept = 0

@@ -52,6 +52,9 @@ TRAIN = [
     ("track2act", "methods/track2act/checkpoints/track2act-cpu-mini", []),
     ("im2flow2act", "methods/im2flow2act/checkpoints/im2flow2act-cpu-mini", []),
 ]
+# what a training changes from generator revision 4 on, whose captures are RGB-D: Im2Flow2Act takes the
+# 3-D object flow its own pipeline derives from depth (issue 19 item 4); revisions ≤ 3 have 2-D tracks only
+RGBD_TRAIN_SETS = {"im2flow2act": ["--set", "flow=3d"]}
 # (method, split, label, --set overrides)
 RUNS = [
     *[(m, s, "", []) for s in ("test", "hand-scale", "viewpoint") for m in ("oracle", "noop", "cosmoh2g")],
@@ -155,8 +158,9 @@ def main() -> int:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
             dep = next((m for m, o, _ in TRAIN if o in extra), None)  # the checkpoint its --stage1-from names
+            sets = RGBD_TRAIN_SETS.get(method, []) if rev >= 4 else []
             jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
-                                  *extra], dep))
+                                  *extra, *sets], dep))
         train_all(jobs, a.train_jobs, a.dry_run)
     if "runs" in steps:
         for method, split, label, sets in RUNS:

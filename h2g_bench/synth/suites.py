@@ -70,16 +70,7 @@ from h2g_bench.synth.objects import CATEGORY_SHARES, category_counts, make_objec
 #    retained pairs to the paper's similarity (benchmarks/generator_revisions.py, 12 objects of `full`:
 #    mean 0.957 / median 0.958; revision 2: 0.940 / 0.941). The default: every shipped checkpoint
 #    and committed row was rebuilt on it (tools/rebuild_results.py); the default moves only that way.
-REVISIONS: dict[int, GeneratorConfig] = {
-    2: GeneratorConfig(),
-    3: GeneratorConfig(flip_aware_grasps=True, end_pose_candidates=12, hand_fit_jacobian="analytic",
-                       hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015, umi_sigma_rot_deg=2.5,
-                       eval_extra_attempts=54),  # the tighter imitation needs more takes of a hard case
-}
-# Draft revisions: under construction (issue 19), opt-in with --data-revision, never the default. A
-# draft's preset may still change, so its cache folder carries a hash of the preset (a stale draft
-# cache is never reused) and no result on a draft is comparable across commits.
-# 4 (draft): tasks a no-op cannot pass. Every target lies 15–30 cm from the start, unclipped, inside
+# 4: tasks a no-op cannot pass. Every target lies 15–30 cm from the start, unclipped, inside
 #    the part of the table the arms reach (benchmarks/arm_reach.py: top-down grasps 4 cm above the
 #    table at ≥ 2 of 4 wrist yaws, with pre-grasp, reach x 0.15–0.55 m across the table's width,
 #    with a gap at x ≥ 0.43 m between the arms; revision 3 used x 0.36–0.54, y ±0.26), so the
@@ -100,13 +91,23 @@ REVISIONS: dict[int, GeneratorConfig] = {
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
 #    validation_replay="as_run" kept 63 cases (one left empty: the fixed split sizes fail), 3.2 %
 #    flips against revision 3's 6.2 %, and replaced 12 objects against 5; so flip_face stays "random".
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
-    4: replace(REVISIONS[3], workspace_x=(0.24, 0.52), workspace_y=(-0.50, 0.50), displacement_range=(0.15, 0.30),
+_REVISION_3 = GeneratorConfig(flip_aware_grasps=True, end_pose_candidates=12, hand_fit_jacobian="analytic",
+                              hand_fit_max_nfev=40, max_centre_offset=0.008, umi_sigma_pos=0.0015,
+                              umi_sigma_rot_deg=2.5, eval_extra_attempts=54)  # the tighter imitation needs more takes
+REVISIONS: dict[int, GeneratorConfig] = {
+    2: GeneratorConfig(),
+    3: _REVISION_3,
+    4: replace(_REVISION_3, workspace_x=(0.24, 0.52), workspace_y=(-0.50, 0.50), displacement_range=(0.15, 0.30),
                min_displacement=0.14, validation_replay="as_run", object_pose_observation="tracked",
                track_points=256, track_depth=True, compact_tracks=True, compact_hand=True,
                flip_grasps="placed", flip_grasp_tries=12, slot_motion_takes=4, flip_capable_share=0.6,
                flip_min_tilt_deg=45.0, max_centre_offset=0.007),
 }
+# Draft revisions: under construction, opt-in with --data-revision, never the default. A draft's
+# preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
+# never reused) and no result on a draft is comparable across commits. None is open: revision 4 was
+# the draft of issue 19 until its preset was final (2026-12-18).
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
 GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
@@ -517,25 +518,45 @@ def pack_name(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_RE
 
 
 def eval_dataset(suite: str, seed: int, revision: int, split: str) -> Path | None:
-    """Where ``split`` can be evaluated without generating anything: the suite generated here, else
-    for an evaluation split the committed eval pack; None when neither exists."""
+    """Where ``split`` can be evaluated without generating anything: the suite generated here (for an
+    evaluation split, with the committed pack's bytes where they differ: :func:`served_suite`), else for
+    an evaluation split the committed eval pack; None when neither exists."""
     root = suite_root(suite, seed, revision)
     if (root / "dataset.json").exists():
-        return root
+        return served_suite(root, pack_name(suite, seed, revision)) if split in EVAL_SPLITS else root
     return committed_pack(pack_name(suite, seed, revision)) if split in EVAL_SPLITS else None
+
+
+def served_suite(root: Path, name: str) -> Path:
+    """A suite generated here as the benchmark evaluates it: ``root`` when its evaluation splits are the
+    committed pack's (or there is no pack), else a copy beside it whose evaluation splits are the pack's
+    bytes (eval_packs.with_committed_eval_splits, written once), with each difference reported.
+
+    Why: on another numeric platform the regenerated test episodes are other bytes, and a score on them
+    would sit on the leaderboard as if it measured the same test set. Training stays on what was
+    generated here; only the evaluation splits, the benchmark's one test set, come from the pack."""
+    pack, lines = committed_pack(name), compare_with_pack(root, name)
+    for line in lines:  # without a pack: the splits that differ from what the committed rows scored
+        print(f"[h2g-bench] warning: {line}{'; evaluating on the committed split' if pack else ''}", file=sys.stderr)
+    if pack is None or not lines:
+        return root
+    from h2g_bench.synth.eval_packs import with_committed_eval_splits
+
+    return with_committed_eval_splits(root, name, root.with_name(root.name + "-served"))
 
 
 def ensure_suite(suite: str = "mini", seed: int = DEFAULT_SEED, workers: int | None = None,
                  progress: bool = True, revision: int = GENERATOR_REVISION, split: str | None = None) -> Path:
     """The suite's dataset folder, generating it first when it is missing or unfinished. With an
     evaluation ``split`` (all that is needed), the committed eval pack serves when the suite is not
-    generated here. A suite generated here is compared with the pack; a difference is reported."""
+    generated here, and its evaluation splits replace those generated here where they differ
+    (:func:`served_suite`; each difference is reported)."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite '{suite}'; known: {', '.join(SUITES)}")
     generator_config(revision)
     root = suite_root(suite, seed, revision)
     if (root / "dataset.json").exists():
-        return root
+        return root if split is None else eval_dataset(suite, seed, revision, split)
     if split is not None:
         pack = eval_dataset(suite, seed, revision, split)
         if pack is not None:
@@ -546,6 +567,8 @@ def ensure_suite(suite: str = "mini", seed: int = DEFAULT_SEED, workers: int | N
         print(f"[h2g-bench] generating the '{suite}' suite into {root} (first use; cached afterwards)")
     out = build_dataset(root, suite, seed, workers=workers or max(1, (os.cpu_count() or 1)), progress=progress,
                         revision=revision)
+    if split in EVAL_SPLITS:
+        return served_suite(out, pack_name(suite, seed, revision))
     for line in compare_with_pack(out, pack_name(suite, seed, revision)):
         print(f"[h2g-bench] warning: {line}", file=sys.stderr)
     return out
