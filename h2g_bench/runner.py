@@ -62,6 +62,7 @@ from h2g_bench.run_files import (
 )
 from h2g_bench.scoring import EXECUTED_STATUSES, STATUSES  # noqa: F401  (STATUSES re-exported)
 from h2g_bench.seeding import DEFAULT_RUN_SEED, episode_seed, executor_seed  # noqa: F401  (re-exported)
+from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.vcs import code_commit
 
 if TYPE_CHECKING:
@@ -70,7 +71,9 @@ if TYPE_CHECKING:
 TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
 # Where and when a row was computed, not what it says: a rerun on a later commit that leaves the
 # numbers unchanged is the same result (``code_commit`` flags edited code for a reader, not for equality).
-CIRCUMSTANCE_FIELDS = TIMING_FIELDS + ("git_commit",)
+# ``numeric_platform`` (h2g_bench.numeric_platform) says which bits to expect on a rerun; it is where,
+# not what, so two platforms computing the same numbers give the same result.
+CIRCUMSTANCE_FIELDS = TIMING_FIELDS + ("git_commit", "numeric_platform")
 METRIC_FIELDS = ("goa_deg", "goa_executed_deg", "success", "ts", "topa_deg", "position_error_m", "dtw_m",
                  "table_width", "ik_failures_plan", "object_dropped")
 KILL_GRACE_S = 20.0  # the parent kills a worker this long after an episode's --timeout
@@ -198,6 +201,7 @@ def _base_row(spec: RunSpec, ds: Dataset, episode_id: str, ck: str, privileged: 
         "episode_seed": episode_seed(spec.seed, episode_id), "privileged": bool(privileged),
         "settings": spec.settings, **about, "dataset_hash": ds.hash, "episode_sha256": man["sha256"],
         "git_commit": code_commit(), **{f"version_{k}": v for k, v in versions().items()},
+        "numeric_platform": numeric_platform(),
     }
 
 

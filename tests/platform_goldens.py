@@ -6,7 +6,9 @@ A bit-exact test therefore asks :func:`expect_exact` for what *this* platform mu
 
 - the platform's own recording in ``tests/fixtures/platforms/<platform>.json``, when one exists and was
   made from the committed artefact as it is now (its sha256 is stored beside the values);
-- else the committed value itself, exactly (the recording platform, or one not measured yet).
+- else the committed value itself, exactly (the recording platform, or one not measured yet) — unless the
+  artefact names the platform it was computed on and that is another one: then only ``weak``, with a
+  warning (nobody has measured what this platform computes).
 
 A recording made from an older artefact is stale (the artefact was rebuilt elsewhere): the test then
 checks only ``weak`` — what every platform must agree on, e.g. which episodes a run scored — and warns
@@ -48,12 +50,15 @@ def _digest(source: Path) -> str:
 
 
 def expect_exact(name: str, fresh: Any, committed: Any, source: Path,
-                 weak: Callable[[Any, Any], None] | None = None) -> None:
+                 weak: Callable[[Any, Any], None] | None = None, committed_platform: str | None = None) -> None:
     """Assert that ``fresh`` (computed now) is what this platform computes for ``name``.
 
     ``committed`` is the value as committed (derived from the file ``source``); ``weak(fresh, committed)``
     asserts what must hold on every platform. JSON round-trips floats exactly, so recorded rows compare
-    bit for bit.
+    bit for bit. ``committed_platform``: where the artefact says it was computed (rows and datasets record
+    it from revision 4 on). On another platform with no recording the exact values are unknown, so only
+    ``weak`` is asserted, with a warning; an artefact that does not say is required exactly (the
+    behaviour before artefacts recorded their platform).
     """
     fresh = json.loads(json.dumps(fresh))  # the form a recording has (tuples → lists, int keys → str)
     committed = json.loads(json.dumps(committed))
@@ -75,7 +80,12 @@ def expect_exact(name: str, fresh: Any, committed: Any, source: Path,
             _file(platform).unlink()
         return
     rec = _load(platform).get(name)
-    if rec is None:
+    if rec is None and committed_platform not in (None, platform) and fresh != committed:
+        warnings.warn(f"{name}: computed on {committed_platform}; this platform ({platform}) has no recording, so "
+                      "only the platform-independent checks ran (record it: tests/platform_goldens.py)", stacklevel=2)
+        if weak is not None:
+            weak(fresh, committed)
+    elif rec is None:
         assert fresh == committed, (
             f"{name}: this platform ({platform}) computes other values than the committed ones and has no "
             f"recording in {_file(platform)}; if only the platform differs, record it (tests/platform_goldens.py)",

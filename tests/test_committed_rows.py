@@ -78,7 +78,9 @@ def _same(fresh: dict[str, dict], name: str) -> None:
     committed = _committed(name)
     got = {eid: {k: v for k, v in row.items() if k not in NOT_COMPARED} for eid, row in fresh.items()}
     want = {eid: {k: v for k, v in committed[eid].items() if k not in NOT_COMPARED} for eid in fresh}
-    expect_exact(f"rows:{name}", got, want, RUNS / name, weak=_same_identity)
+    where = {row.get("numeric_platform") for row in committed.values()}
+    expect_exact(f"rows:{name}", got, want, RUNS / name, weak=_same_identity,
+                 committed_platform=where.pop() if len(where) == 1 else None)
 
 
 @pytest.mark.parametrize("method", ["oracle", "retarget", "computed"])

@@ -80,3 +80,30 @@ def test_a_recording_of_an_older_artefact_falls_back_to_the_platform_independent
     assert any("re-record" in str(w.message) for w in caught)
     with pytest.raises(AssertionError):
         platform_goldens.expect_exact("x", {"b": 3.0}, {"a": 1.0}, goldens, weak=weak)
+
+
+def test_an_artefact_computed_on_another_platform_is_checked_only_platform_independently_there(goldens):
+    """Rows record their numeric platform: where this one differs and has no recording, nobody knows the
+    exact values, so the weak check runs (and warns); on the artefact's own platform the bits are required."""
+
+    def weak(fresh, committed):
+        assert sorted(fresh) == sorted(committed)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        platform_goldens.expect_exact("x", {"a": 3.0}, {"a": 1.0}, goldens, weak=weak, committed_platform="cpu-B")
+    assert any("computed on cpu-B" in str(w.message) for w in caught)
+    with pytest.raises(AssertionError):  # the weak check still runs
+        platform_goldens.expect_exact("x", {"b": 3.0}, {"a": 1.0}, goldens, weak=weak, committed_platform="cpu-B")
+    with pytest.raises(AssertionError, match="cpu-A"):  # computed here: exact
+        platform_goldens.expect_exact("x", {"a": 3.0}, {"a": 1.0}, goldens, weak=weak, committed_platform="cpu-A")
+
+
+def test_every_row_names_the_platform_it_was_computed_on_and_it_is_not_part_of_the_result(smoke, tmp_path):
+    from h2g_bench.numeric_platform import numeric_platform
+    from h2g_bench.runner import CIRCUMSTANCE_FIELDS, RunSpec, run
+
+    spec = RunSpec(method="noop", suite="smoke", split="test", seed=0, dataset_root=str(smoke.root))
+    _, rows = run(spec, episodes=smoke.episode_ids("test")[:1], out=tmp_path, progress=False)
+    assert rows[0]["numeric_platform"] == numeric_platform()
+    assert "numeric_platform" in CIRCUMSTANCE_FIELDS
