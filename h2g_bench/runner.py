@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from h2g_bench import __version__
+from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.plan import PlanError
 from h2g_bench.run_files import (
     RunFileError,  # noqa: F401  (re-exported: callers catch it from here)
@@ -62,7 +63,6 @@ from h2g_bench.run_files import (
 )
 from h2g_bench.scoring import EXECUTED_STATUSES, STATUSES  # noqa: F401  (STATUSES re-exported)
 from h2g_bench.seeding import DEFAULT_RUN_SEED, episode_seed, executor_seed  # noqa: F401  (re-exported)
-from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.vcs import code_commit
 
 if TYPE_CHECKING:
