@@ -309,7 +309,7 @@ def test_slot_motions_follow_the_mix_and_exist_only_where_asked_for():
     from h2g_bench.synth.suites import REVISIONS, slot_motion
 
     units = plan_units(SUITES["mini"])
-    assert all(slot_motion(u, i, REVISIONS[r]) is None for r in REVISIONS for u in units[:5]
+    assert all(slot_motion(u, i, REVISIONS[r]) is None for r in (2, 3) for u in units[:5]
                for i in range(len(u.slots)))
     kinds = [slot_motion(u, i, SLOT_MOTION) for u in units for i in range(len(u.slots))]
     assert kinds == [slot_motion(u, i, SLOT_MOTION) for u in units for i in range(len(u.slots))]  # seeded
@@ -317,6 +317,20 @@ def test_slot_motions_follow_the_mix_and_exist_only_where_asked_for():
     share = {k: n / len(kinds) for k, n in Counter(kinds).items()}
     for k, p in SLOT_MOTION.motion_mix.items():  # 435 slots: 4 binomial standard deviations
         assert abs(share[k] - p) < 4 * np.sqrt(p * (1 - p) / len(kinds)), (k, share)
+
+
+def test_an_evaluation_case_asks_for_its_own_motion_in_every_take_on_revision_4():
+    """Revision 4: a training slot asks for its motion in its first 4 takes, an evaluation case in all
+    60 (standard and top-up), so a flip case is not filled by whatever motion a later take draws."""
+    from h2g_bench.synth.suites import REVISIONS, slot_motion
+
+    cfg = REVISIONS[4]
+    unit = plan_units(SUITES["mini"])[0]
+    first = slot_motion(unit, 0, cfg, 0, True)
+    assert first is not None
+    assert slot_motion(unit, 0, cfg, cfg.slot_motion_takes, True) is None  # a training slot draws
+    assert all(slot_motion(unit, 0, cfg, a, True, evaluation=True) == first for a in range(60))
+    assert slot_motion(unit, 0, cfg, 60, True, evaluation=True) is None
 
 
 @pytest.mark.parametrize("setting", ["revision 3", "as run", "slot motion"])

@@ -135,6 +135,12 @@ class GeneratorConfig:
     # +33 % CPU per episode and left one case empty. With placed flips, which plan 1 try in 8 on those
     # objects, 4 takes (draft revision 4) keep 34 % flips on them at less CPU than fitted flips without.
     slot_motion_takes: int = 0
+    # The same for an evaluation slot, counting its top-up takes (eval_extra_attempts) too; 0: as
+    # slot_motion_takes. Why: with 4 takes, revision 4's mini kept 26.3 % flips in test and 25.0 % in
+    # hand-scale (train 34.2 %): a flip slot whose 4 flip takes fail is filled by whichever motion its
+    # later takes draw (69 of the 186 test cases were filled after their own-motion takes), and
+    # flips fail most. A collector asked for a flip case records the flip again instead.
+    eval_slot_motion_takes: int = 0
     # Where a slot asks for its motion (slot_motion_takes > 0), the share of flips asked of an object that
     # can be flipped (ObjectAsset.can_flip at flip_min_tilt_deg), the other motions keeping motion_mix's
     # proportions; an object that cannot is asked only for the other motions. 0 (revisions 2, 3):

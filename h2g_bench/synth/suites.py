@@ -87,6 +87,10 @@ from h2g_bench.synth.objects import CATEGORY_SHARES, category_counts, make_objec
 #    imitates the hand's contact centre within 7 mm (revision 3: 8): with observed poses and 40 % flips,
 #    8 mm left the retained pairs at 0.9543 / 0.9575 (24 training objects), 7 mm brings them to the
 #    paper's 0.957 / 0.958 (0.9576 / 0.9588) with every slot filled; 6 mm overshoots (docs/data.md).
+#    An evaluation case asks for its own motion in every take (eval_slot_motion_takes=60: the 6
+#    standard takes and the 54 top-up ones): with 4 such takes, as training slots have, mini kept
+#    26.3 % flips in test and 25.0 % in hand-scale, below the 30 % asked (issue 19); on 4 flippable
+#    evaluation objects every take kept 14 flips of 32 cases instead of 10 at +18 % CPU.
 #    Measured on revision 3 (the 8 evaluation objects test-000…007, 64 cases,
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
 #    validation_replay="as_run" kept 63 cases (one left empty: the fixed split sizes fail), 3.2 %
@@ -101,7 +105,7 @@ REVISIONS: dict[int, GeneratorConfig] = {
                min_displacement=0.14, validation_replay="as_run", object_pose_observation="tracked",
                track_points=256, track_depth=True, compact_tracks=True, compact_hand=True,
                flip_grasps="placed", flip_grasp_tries=12, slot_motion_takes=4, flip_capable_share=0.6,
-               flip_min_tilt_deg=45.0, max_centre_offset=0.007),
+               flip_min_tilt_deg=45.0, max_centre_offset=0.007, eval_slot_motion_takes=60),
 }
 # Draft revisions: under construction, opt-in with --data-revision, never the default. A draft's
 # preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
@@ -259,15 +263,17 @@ def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- build
 def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int = 0,
-                can_flip: bool | None = None) -> str | None:
+                can_flip: bool | None = None, evaluation: bool = False) -> str | None:
     """The motion take ``attempt`` of a slot asks for, or None where the take draws its own.
 
-    The first ``cfg.slot_motion_takes`` takes ask for the slot's motion, drawn from the unit's seed
+    The first ``cfg.slot_motion_takes`` takes (``cfg.eval_slot_motion_takes`` for an ``evaluation``
+    slot, where set) ask for the slot's motion, drawn from the unit's seed
     and the slot's index only, so a test can recompute it. With ``cfg.flip_capable_share`` the draw
     is from :func:`~h2g_bench.synth.generator.capable_mix` for whether the object ``can_flip`` (so a
     replaced object keeps the slot's motion unless it can flip where the other could not, or back).
     """
-    if attempt >= cfg.slot_motion_takes:
+    takes = cfg.eval_slot_motion_takes if evaluation and cfg.eval_slot_motion_takes else cfg.slot_motion_takes
+    if attempt >= takes:
         return None
     rng = np.random.default_rng(derive_seed(unit.seed, s_idx, "motion"))
     if cfg.flip_capable_share > 0:
@@ -290,7 +296,7 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
         try:
             can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
             ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg,
-                                  kind=slot_motion(unit, s_idx, cfg, attempt, can_flip))
+                                  kind=slot_motion(unit, s_idx, cfg, attempt, can_flip, slot.validate))
         except Rejected as e:
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
