@@ -47,7 +47,7 @@ from h2g_bench.data.meshes import load_mesh, obj_bytes
 from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
 from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.process_pool import single_threaded
-from h2g_bench.synth.eval_packs import EVAL_SPLITS, committed_pack, compare_with_pack
+from h2g_bench.synth.eval_packs import EVAL_SPLITS, committed_pack, compare_with_pack, packs_dir
 from h2g_bench.synth.generator import (
     Demonstrator,
     GeneratorConfig,
@@ -541,10 +541,12 @@ def served_suite(root: Path, name: str) -> Path:
     Why: on another numeric platform the regenerated test episodes are other bytes, and a score on them
     would sit on the leaderboard as if it measured the same test set. Training stays on what was
     generated here; only the evaluation splits, the benchmark's one test set, come from the pack."""
-    pack, lines = committed_pack(name), compare_with_pack(root, name)
+    lines = compare_with_pack(root, name)  # verifies the pack's hash where there is one
+    has_pack = (packs_dir() / name / "dataset.json").exists()
     for line in lines:  # without a pack: the splits that differ from what the committed rows scored
-        print(f"[h2g-bench] warning: {line}{'; evaluating on the committed split' if pack else ''}", file=sys.stderr)
-    if pack is None or not lines:
+        print(f"[h2g-bench] warning: {line}{'; evaluating on the committed split' if has_pack else ''}",
+              file=sys.stderr)
+    if not has_pack or not lines:
         return root
     from h2g_bench.synth.eval_packs import with_committed_eval_splits
 
