@@ -71,6 +71,7 @@ from h2g_bench.sim.scene_constants import (
 )
 from h2g_bench.sim.simulation import SEGMENTATION_CLASSES, Simulation
 
+STEP_IK_ITERS = 60  # the warm-started solve of each ee_pose step
 CONTROL_MODES = ("ee_pose", "joint_pos", "ee_delta_pose", "joint_delta")
 OBS_MODES = ("state", "rgbd", "pointcloud")
 # the paper's four Table-8 viewpoints and a camera on each G1 wrist
@@ -281,6 +282,7 @@ class PlaceEnv(gym.Env):
         info: dict[str, Any] = {"ik_failure": False}
         grip = self._apply_action(a, info)
         self.sim.step()
+        self._now = {}
         self._steps += 1
         self._record(grip.get(self.arm, 1.0))
         obs = self._obs()
@@ -326,9 +328,11 @@ class PlaceEnv(gym.Env):
         """The robot at home, IK warm starts from it, and the object settled onto the table."""
         self.arm = arm
         self._q_warm = {a: self.sim.arm_qpos(a) for a in ARMS}
+        self._ik_last: dict[str, tuple[bytes, Any]] = {}  # each arm's last (target bytes, IK result)
         self._tcp_target = self.sim.tcp_pose(arm)  # what ee_delta_pose moves
         self._q_target = {a: self.sim.arm_target(a).copy() for a in ARMS}  # what joint_delta moves
         self.sim.step(50)
+        self._now = {}
 
     def _check_action(self, action: Any) -> np.ndarray:
         return check_action(action, self.action_space, self.control_mode)
@@ -348,7 +352,16 @@ class PlaceEnv(gym.Env):
                 T[:3, :3] = axis_angle_to_matrix(EE_DELTA_ROT * a[3:6]) @ T[:3, :3]
                 self._tcp_target = T
                 g = 0.5 * (float(a[6]) + 1.0)
-            res = arm_kinematics(self.arm).ik(T, self._q_warm[self.arm], restarts=0, max_iters=60)
+            key, last = T.tobytes(), self._ik_last.get(self.arm)
+            if (last is not None and last[0] == key and last[1].success and last[1].iterations < STEP_IK_ITERS
+                    and last[1].q is self._q_warm[self.arm]):
+                # The arm holds a pose (closing, opening, settling). The last solve converged at a check, so
+                # the same solve from its answer would stop at its first check with that answer (the same
+                # q, pos_err and rot_err): it is reused rather than recomputed.
+                res = last[1]
+            else:
+                res = arm_kinematics(self.arm).ik(T, self._q_warm[self.arm], restarts=0, max_iters=STEP_IK_ITERS)
+            self._ik_last[self.arm] = (key, res)
             if not res.success and (self.ik_retry_budget is None or self._ik_retries < self.ik_retry_budget):
                 self._ik_retries += 1
                 # a fresh start can escape a local minimum; keep whichever is better
@@ -381,7 +394,7 @@ class PlaceEnv(gym.Env):
 
     def evaluate(self, grip_cmd: float) -> dict[str, Any]:
         """The task's state after a step: success (released at the target), grasp, errors to the target."""
-        obj, target = self.sim.object_pose(), self._episode.target_pose
+        obj, target = self._pose_now("object"), self._episode.target_pose
         grasped = grip_cmd < CLOSED_BELOW and self.sim.object_in_contact_with_fingers(self.arm) >= 2
         self._was_grasped |= grasped
         pos_err = float(np.linalg.norm(obj[:3, 3] - target[:3, 3]))
@@ -405,8 +418,8 @@ class PlaceEnv(gym.Env):
         if ev["success"]:
             dense = DENSE_MAX
         else:
-            tcp = self.sim.tcp_pose(self.arm)[:3, 3]
-            dense = 1.0 - np.tanh(5.0 * np.linalg.norm(tcp - self.sim.object_pose()[:3, 3])) + float(ev["is_grasped"])
+            tcp = self._pose_now(self.arm)[:3, 3]
+            dense = 1.0 - np.tanh(5.0 * np.linalg.norm(tcp - self._pose_now("object")[:3, 3])) + float(ev["is_grasped"])
             if self._was_grasped:
                 dense += 1.0 - np.tanh(5.0 * ev["position_error_m"]) + 1.0 - ev["orientation_error_deg"] / 180.0
         return float(dense / DENSE_MAX if self.reward_mode == "normalized_dense" else dense)
@@ -414,7 +427,7 @@ class PlaceEnv(gym.Env):
     def _lazy_metrics(self) -> LazyMetrics:
         """The metrics at this step, computed only if someone reads them (the records are append-only
         within an episode, so the first k entries stay what they were)."""
-        k, obj, grasp, episode = self._steps, self.sim.object_pose(), self._grasp_pose, self._episode
+        k, obj, grasp, episode = self._steps, self._pose_now("object"), self._grasp_pose, self._episode
         tcp, closed, ik_failures = self._tcp, self._closed, self._ik_failures
 
         def compute() -> dict[str, Any]:
@@ -459,9 +472,9 @@ class PlaceEnv(gym.Env):
         for a in ARMS:
             out[f"{a}_qpos"] = s.arm_qpos(a)
             out[f"{a}_qvel"] = s.arm_qvel(a)
-            out[f"{a}_tcp_pose"] = _pos_quat(s.tcp_pose(a))
-            out[f"{a}_gripper_width"] = np.array([np.clip(s.gripper_width(a), -0.01, 0.11)])
-        out["object_pose"] = _pos_quat(s.object_pose())
+            out[f"{a}_tcp_pose"] = _pos_quat(self._pose_now(a))
+            out[f"{a}_gripper_width"] = np.array([min(max(s.gripper_width(a), -0.01), 0.11)])
+        out["object_pose"] = _pos_quat(self._pose_now("object"))
         if self.privileged_target:
             out["target_pose"] = _pos_quat(self._episode.target_pose)
         if self.obs_mode != "state":
@@ -490,7 +503,19 @@ class PlaceEnv(gym.Env):
                                "segmentation": np.concatenate(seg)},
                 "sensor_param": params}
 
+    def _pose_now(self, which: str) -> np.ndarray:
+        """The object's ("object") or an arm's TCP pose after the last physics step, read from the
+        simulation once per step: the observation, evaluate, the reward, the record and the metrics all
+        need them (five object reads a step before). Read-only, because they are shared."""
+        T = self._now.get(which)
+        if T is None:
+            T = self.sim.object_pose() if which == "object" else self.sim.tcp_pose(which)
+            T.flags.writeable = False
+            self._now[which] = T
+        return T
+
     def _reset_record(self) -> None:
+        self._now: dict[str, np.ndarray] = {}  # this step's poses (see _pose_now)
         self._steps = 0
         self._ik_failures = 0
         self._ik_retries = 0
@@ -501,16 +526,16 @@ class PlaceEnv(gym.Env):
         self._objects: list[np.ndarray] = []
 
     def _record(self, grip_cmd: float) -> None:
-        T = self.sim.tcp_pose(self.arm)
+        T = self._pose_now(self.arm)
         closed = grip_cmd < CLOSED_BELOW
         if closed and self._grasp_pose is None:
             self._grasp_pose = T
         self._tcp.append(T)
         self._closed.append(closed)
-        self._objects.append(self.sim.object_pose())
+        self._objects.append(self._pose_now("object"))
 
     def _object_off_table(self) -> bool:
-        p = self.sim.object_pose()[:3, 3]
+        p = self._pose_now("object")[:3, 3]
         hx, hy = TABLE_SIZE[0] / 2 + 0.05, TABLE_SIZE[1] / 2 + 0.05
         off_xy = abs(p[0] - TABLE_CENTER[0]) > hx or abs(p[1] - TABLE_CENTER[1]) > hy
         return bool(p[2] < TABLE_TOP_Z - 0.05 or off_xy)
@@ -537,7 +562,7 @@ class PlaceEnv(gym.Env):
         """The paper's metrics of what was executed so far (``final_object_pose``: default the current one)."""
         m = score_episode(
             self._episode,
-            final_object_pose=self.sim.object_pose() if final_object_pose is None else final_object_pose,
+            final_object_pose=self._pose_now("object") if final_object_pose is None else final_object_pose,
             executed_tcp_positions=self.manipulation_tcp_positions(),
             executed_grasp_pose=self._grasp_pose,
             planned_grasp_pose=planned_grasp_pose,
@@ -586,11 +611,12 @@ def _require_display() -> None:
 def _pos_quat(T: np.ndarray) -> np.ndarray:
     """[x, y, z, qw, qx, qy, qz] with qw ≥ 0, by MuJoCo's C conversion: observations are built every step
     (the actions' path keeps geometry.pose_to_pos_quat, whose bits the committed rows depend on)."""
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3], dtype=np.float64).reshape(9))
-    if q[0] < 0:
-        q = -q
-    return np.concatenate([T[:3, 3], q])
+    out = np.empty(7)
+    out[:3] = T[:3, 3]
+    mujoco.mju_mat2Quat(out[3:], T[:3, :3].astype(np.float64).ravel())
+    if out[3] < 0:
+        out[3:] *= -1.0
+    return out
 
 
 def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:

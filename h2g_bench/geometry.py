@@ -81,6 +81,15 @@ def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(w, x, y, z) → rotation matrix; the quaternion need not be unit length."""
     q = normalize(q)
+    if q.shape == (4,):
+        # one quaternion (every ee_pose step): the same IEEE operations on Python floats, without the
+        # ~30 NumPy calls on 0-d arrays (≈ 40 → 6 µs), so the bits, and the rows, stay the same
+        w, x, y, z = q.tolist()
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ])
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack(
         [

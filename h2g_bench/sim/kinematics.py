@@ -112,11 +112,14 @@ class ArmKinematics:
         if target.shape != (4, 4) or not np.all(np.isfinite(target)):
             raise ValueError(f"IK target must be a finite 4x4 pose, got shape {target.shape}")
         oMdes = pin.SE3(target[:3, :3], target[:3, 3])
-        rng = rng or np.random.default_rng(0)
-        seeds = [self.q_home if q_init is None else np.asarray(q_init, float)]
         best: IKResult | None = None
         for attempt in range(restarts + 1):
-            q0 = seeds[0] if attempt == 0 else rng.uniform(self.lower, self.upper)
+            if attempt == 0:
+                q0 = self.q_home if q_init is None else np.asarray(q_init, float)
+            else:
+                if rng is None:  # made only when a restart needs it: 20 µs of every warm-started step
+                    rng = np.random.default_rng(0)
+                q0 = rng.uniform(self.lower, self.upper)
             res = self._dls(oMdes, q0, max_iters, rot_weight)
             if best is None or (res.success and not best.success) or (
                 res.success == best.success and res.pos_err + 0.1 * res.rot_err < best.pos_err + 0.1 * best.rot_err
@@ -135,7 +138,7 @@ class ArmKinematics:
         and the 6×6 solve calls LAPACK directly (:func:`solve_damped`)."""
         lower, upper = self.lower, self.upper
         q = np.minimum(np.maximum(q0, lower), upper)
-        damped = 1e-3 * np.eye(6)
+        damped = _DAMPING
         W = None if rot_weight == 1.0 else np.diag([1, 1, 1, rot_weight, rot_weight, rot_weight]).astype(float)
         target = oMdes.translation
         pos_err = rot_err = np.inf
@@ -161,6 +164,10 @@ class ArmKinematics:
                 dq *= 0.5 / step
             q = np.minimum(np.maximum(q + dq, lower), upper)
         return IKResult(q, pos_err < POS_TOL and rot_err < ROT_TOL, pos_err, rot_err, max_iters)
+
+
+_DAMPING = 1e-3 * np.eye(6)  # the solver's Tikhonov term; read-only, shared by every solve
+_DAMPING.flags.writeable = False
 
 
 @functools.lru_cache(maxsize=2)

@@ -140,17 +140,11 @@ class Simulation:
 
     def tcp_pose(self, arm: str) -> np.ndarray:
         sid = self.tcp_site[arm]
-        T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[sid].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[sid]
-        return T
+        return _pose(self.data.site_xmat[sid], self.data.site_xpos[sid])
 
     def object_pose(self) -> np.ndarray:
         b = self.obj_body
-        T = np.eye(4)
-        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[b]
-        return T
+        return _pose(self.data.xmat[b], self.data.xpos[b])
 
     def object_in_contact_with_fingers(self, arm: str) -> int:
         """How many of ``arm``'s two finger pads touch the object (0, 1 or 2)."""
@@ -243,3 +237,15 @@ class Simulation:
             self.close_renderer()
         except Exception:
             pass
+
+
+def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
+    """A 4×4 pose from MuJoCo's row-major 9-vector and position (read several times every step)."""
+    T = np.empty((4, 4))
+    T[:3, :3] = xmat.reshape(3, 3)
+    T[:3, 3] = xpos
+    T[3] = _LAST_ROW
+    return T
+
+
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
