@@ -31,6 +31,17 @@ def test_the_committed_smoke_pack_loads_matches_its_hash_and_holds_only_the_eval
     assert warning and pack.split_hash("train")[:12] in warning and "missing" not in warning
 
 
+def test_every_listed_pack_is_committed_and_loads_with_its_hash():
+    from h2g_bench.synth.eval_packs import PACK_HASHES
+
+    for name in PACK_HASHES:
+        root = committed_pack(name)  # refused (None or an error) unless its content hash is the listed one
+        assert root is not None, name
+        pack = Dataset(root, verify_hashes=True)
+        assert pack.splits() == sorted(EVAL_SPLITS), name
+        assert pack.meta["generator"]["revision"] == int(name.split("-g")[1].split("-")[0]), name
+
+
 def test_the_committed_pack_equals_this_machines_regeneration(smoke_generated):
     """Bit for bit on the platform that made the pack (or this platform's recording of its regeneration);
     wherever the two differ, the run's report names each differing split."""

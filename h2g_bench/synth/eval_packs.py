@@ -31,8 +31,9 @@ from h2g_bench.data.schema import DatasetError
 EVAL_SPLITS = ("test", "hand-scale", "viewpoint")
 # Expected content hash of every committed pack (its folder name → hash).
 PACK_HASHES: dict[str, str] = {
-    # the smoke suite's (tests and quick trials); the default suite's follows with generator revision 4
+    # the smoke suite's (tests and quick trials), on revisions 3 and 4
     "smoke-g3-seed0": "02c8f5c6c7a551955a9cb638f01e19c7b34d5dab38dfc0a4a5b47fc264013be1",
+    "smoke-g4-seed0": "437032101bbbdeaf3da5d01ded2e12d7ddd03915b16cfa7ebfd542157c636ea6",
 }
 
 
