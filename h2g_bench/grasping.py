@@ -147,6 +147,27 @@ def approach_ok(T_world_tcp: np.ndarray) -> bool:
     return bool(T_world_tcp[2, 2] < 0.25)
 
 
+def table_feasible_mask(O: np.ndarray, grasps: list[Grasp], max_shift: float = 0.03) -> np.ndarray:
+    """Which of ``grasps`` :func:`table_feasible_grasps` keeps at O, in one vectorised pass: every
+    grasp's verdict is computed exactly as alone (test: batched = one by one)."""
+    if not grasps:
+        return np.zeros(0, dtype=bool)
+    return _table_feasibility(O, grasps, max_shift)[0]
+
+
+def _table_feasibility(O: np.ndarray, grasps: list[Grasp], max_shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """(usable, back-off along −z_tcp) per grasp at object pose O."""
+    T = np.stack([g.T_obj_tcp for g in grasps])
+    W = O[None] @ T
+    w = np.array([g.width for g in grasps])
+    zc = W[:, 2, 2]
+    low = _lowest_z(W, w)
+    need = TABLE_TOP_Z + TABLE_CLEARANCE + 1e-4 - low
+    # backing off by s along −z_tcp raises every point by −s·zc (zc < 0 when approaching downward)
+    shift = np.where(need <= 0, 0.0, np.where(zc < -1e-3, need / np.maximum(-zc, 1e-3), np.inf))
+    return (zc < 0.25) & (shift <= max_shift), shift
+
+
 def table_feasible_grasps(O: np.ndarray, grasps: list[Grasp], max_shift: float = 0.03) -> list[Grasp]:
     """The grasps usable at object pose O: approach from above or the side, table cleared.
 
@@ -156,15 +177,7 @@ def table_feasible_grasps(O: np.ndarray, grasps: list[Grasp], max_shift: float =
     """
     if not grasps:
         return []
-    T = np.stack([g.T_obj_tcp for g in grasps])
-    W = O[None] @ T
-    w = np.array([g.width for g in grasps])
-    zc = W[:, 2, 2]
-    low = _lowest_z(W, w)
-    need = TABLE_TOP_Z + TABLE_CLEARANCE + 1e-4 - low
-    # backing off by s along −z_tcp raises every point by −s·zc (zc < 0 when approaching downward)
-    shift = np.where(need <= 0, 0.0, np.where(zc < -1e-3, need / np.maximum(-zc, 1e-3), np.inf))
-    ok = (zc < 0.25) & (shift <= max_shift)
+    ok, shift = _table_feasibility(O, grasps, max_shift)
     out = []
     for i in np.flatnonzero(ok):
         g = grasps[i]

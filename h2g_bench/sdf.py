@@ -42,7 +42,9 @@ class GridSDF:
         occ = np.asarray(vg.matrix, dtype=bool)
         pad = int(np.ceil(margin / self.pitch))
         inside = np.pad(occ, pad)
-        self.origin = vg.transform[:3, 3] - pad * self.pitch
+        # a plain array: trimesh's TrackedArray would make every query's arithmetic re-wrap its results
+        # (6 % of a hand fit's time; the values are the same)
+        self.origin = np.array(vg.transform[:3, 3] - pad * self.pitch)
         self.shape = np.array(inside.shape)
         outside_d = ndimage.distance_transform_edt(~inside) * pitch
         inside_d = ndimage.distance_transform_edt(inside) * pitch

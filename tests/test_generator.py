@@ -155,6 +155,22 @@ def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
         assert all(id(g) in {id(h) for h in obj.grasps} for g in fit) and len(ids) == len(fit)
 
 
+def test_the_batched_table_check_gives_each_grasp_the_verdict_it_gets_alone():
+    """grasps_fitting_face asks for all of an object's grasps at once (revision 4 bytes depend on it)."""
+    from h2g_bench.geometry import make_pose, quat_to_matrix
+    from h2g_bench.grasping import Grasp, table_feasible_grasps, table_feasible_mask
+
+    rng = np.random.default_rng(4)
+    grasps = [Grasp(make_pose(quat_to_matrix(rng.normal(size=4)), rng.normal(scale=0.05, size=3)),
+                    float(rng.uniform(0.0, 0.08)), np.zeros((2, 3)), np.zeros((2, 3)), 1.0) for _ in range(3000)]
+    for z in (0.74, 0.76, 0.80):  # objects resting at, just above and well above the table top
+        O = make_pose(quat_to_matrix(rng.normal(size=4)), [0.45, 0.0, z])
+        alone = [bool(table_feasible_grasps(O, [g])) for g in grasps]
+        mask = table_feasible_mask(O, grasps)
+        assert mask.tolist() == alone and 0 < sum(alone) < len(alone)
+    assert table_feasible_mask(O, []).shape == (0,)
+
+
 def _toy_asset():
     fam, mesh = make_object("toys", np.random.default_rng(3))
     return ObjectAsset.build("obj", "toys", fam, mesh, 1)

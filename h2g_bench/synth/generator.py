@@ -58,6 +58,7 @@ from h2g_bench.grasping import (
     sample_antipodal,
     snap_grasp_to_contact,
     table_feasible_grasps,
+    table_feasible_mask,
 )
 from h2g_bench.grippers import UMI
 from h2g_bench.metrics import trajectory_similarity
@@ -355,7 +356,7 @@ def grasps_fitting_face(obj: ObjectAsset, grasps: list[Grasp], k: int) -> list[G
     resting face alone, not on the yaw or the place where the object is put down.
     """
     O = obj.resting_pose(k, 0.0, (0.0, 0.0))
-    return [g for g in grasps if table_feasible_grasps(O, [g])]
+    return [g for g, ok in zip(grasps, table_feasible_mask(O, grasps)) if ok]
 
 
 def flip_face(obj: ObjectAsset, grasps: list[Grasp], k1: int, rng: np.random.Generator,
