@@ -483,3 +483,33 @@ def test_an_imitating_grasp_lies_within_the_offset_and_turn_of_the_fitted_one_an
     assert imitating_grasp(obj, O1, centre + 0.5, fitted, 0.008, 45.0) is None
     with pytest.raises(ValueError, match="imitation_regrasp_deg"):
         GeneratorConfig(imitation_regrasp_deg=-1.0)
+
+
+@pytest.mark.slow
+def test_revision_4_regenerates_the_committed_mini_evaluation_cases(tmp_path):
+    """mini's evaluation object test-003 (its quickest: ~70 s) regenerated on revision 4 equals the
+    committed eval pack's episodes, bit for bit on the platform the pack was made on (its dataset.json
+    says which); elsewhere the same episode ids (tests/platform_goldens.py)."""
+    import json
+
+    from platform_goldens import expect_exact
+
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.synth.eval_packs import committed_pack
+    from h2g_bench.synth.suites import REVISIONS, pack_name, plan_units, run_units
+
+    root = committed_pack(pack_name("mini", 0, 4))
+    assert root is not None
+    pack = Dataset(root)
+    want = {e: r["sha256"] for e, r in pack.rows.items() if r["object_id"] == "test-003"}
+    unit = next(u for u in plan_units(SUITES["mini"], 0) if u.object_id == "test-003")
+    (record,) = run_units([unit], tmp_path, REVISIONS[4])
+
+    def same_episodes(got: dict, committed: dict) -> None:
+        assert sorted(got) == sorted(committed)
+
+    made_on = json.loads((root / "dataset.json").read_text()).get("numeric_platform")
+    expect_exact("mini-rev4-test-003", {r["episode_id"]: r["sha256"] for r in record["rows"]}, want,
+                 root / "manifest.csv", weak=same_episodes, committed_platform=made_on)
+
+

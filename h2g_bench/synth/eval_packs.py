@@ -34,6 +34,8 @@ PACK_HASHES: dict[str, str] = {
     # the smoke suite's (tests and quick trials), on revisions 3 and 4
     "smoke-g3-seed0": "02c8f5c6c7a551955a9cb638f01e19c7b34d5dab38dfc0a4a5b47fc264013be1",
     "smoke-g4-seed0": "437032101bbbdeaf3da5d01ded2e12d7ddd03915b16cfa7ebfd542157c636ea6",
+    # the default suite's, revision 4 (its evaluation splits: 302 cases)
+    "mini-g4-seed0": "2661943b197ba50157af4d8b28c8576dd6ed48310e27cbd9f535f28e41b8d33f",
 }
 
 

@@ -90,7 +90,11 @@ from h2g_bench.synth.objects import CATEGORY_SHARES, category_counts, make_objec
 #    An evaluation case asks for its own motion in every take (eval_slot_motion_takes=60: the 6
 #    standard takes and the 54 top-up ones): with 4 such takes, as training slots have, mini kept
 #    26.3 % flips in test and 25.0 % in hand-scale, below the 30 % asked (issue 19); on 4 flippable
-#    evaluation objects every take kept 14 flips of 32 cases instead of 10 at +18 % CPU.
+#    evaluation objects every take kept 14 flips of 32 cases instead of 10 at +18 % CPU. Built so,
+#    mini's evaluation splits have 42.5 / 40.0 / 47.4 % flips (test / hand-scale / viewpoint), and 10 of
+#    the 302 cases stay empty (test-001 kept 1 of 8 after 5 replacements, test-024 5 of 8): a case whose
+#    object cannot perform its motion is left empty rather than filled with another motion, so the
+#    fixed split sizes hold on revision 3 only (the pack's counts: 179 / 35 / 78).
 #    Measured on revision 3 (the 8 evaluation objects test-000…007, 64 cases,
 #    benchmarks/generator_revisions.py --split test --first 0 --objects 8): flip_face="fitting" and
 #    validation_replay="as_run" kept 63 cases (one left empty: the fixed split sizes fail), 3.2 %
