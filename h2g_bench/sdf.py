@@ -43,7 +43,7 @@ class GridSDF:
         pad = int(np.ceil(margin / self.pitch))
         inside = np.pad(occ, pad)
         # a plain array: trimesh's TrackedArray would make every query's arithmetic re-wrap its results
-        # (6 % of a hand fit's time; the values are the same)
+        # (about 2 % of a profiled generation; the values are the same)
         self.origin = np.array(vg.transform[:3, 3] - pad * self.pitch)
         self.shape = np.array(inside.shape)
         outside_d = ndimage.distance_transform_edt(~inside) * pitch
