@@ -6,6 +6,8 @@ Both step loops run on one episode's scene, in one process, one after the other,
 meaningful even though absolute timings vary ±20–30 % on these machines. ``--repeats N`` repeats the
 whole measurement and reports every run (report the spread, not one figure). ``--obs-modes`` adds
 steps/s per observation mode (state, rgbd 128² and 256², pointcloud) beside bare physics.
+``--executor N`` adds the oracle's plans of the first N test episodes through the executor (approach,
+grasp, holds, place, settle: a real plan's steps, with the held poses the moving circle lacks).
 """
 
 from __future__ import annotations
@@ -26,12 +28,39 @@ def main() -> None:
     ap.add_argument("--suite", default="smoke")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--obs-modes", action="store_true", help="also: steps/s per observation mode")
+    ap.add_argument("--executor", type=int, default=0, metavar="N",
+                    help="also: ms per step of the oracle's plans of the first N test episodes")
     args = ap.parse_args()
     for _ in range(args.repeats):
         step_table(args)
     reset_table(args)
     if args.obs_modes:
         obs_mode_table(args)
+    if args.executor:
+        executor_table(args)
+
+
+def executor_table(args) -> None:
+    """The oracle's plans through the executor: simulation seconds per control step (reset excluded)."""
+    import gymnasium as gym
+
+    from h2g_bench.data.io import Dataset
+    from h2g_bench.registry import make_method
+    from h2g_bench.sim.executor import execute
+    from h2g_bench.synth.suites import ensure_suite
+
+    ds = Dataset(args.dataset or ensure_suite(args.suite, workers=1))
+    env = gym.make("H2G-Place-v0", dataset=ds.root)
+    oracle = make_method("oracle")
+    sim_s, steps = 0.0, 0
+    ids = ds.episode_ids("test")[: args.executor]
+    for eid in ids:
+        r = execute(env, oracle.plan(ds.load(eid), rng=np.random.default_rng(0)), eid, seed=0)
+        sim_s += r.timings["sim_s"]
+        steps += len(r.trajectory["closed"])
+    env.close()
+    print(f"\noracle through the executor: {len(ids)} episodes, {steps} steps, "
+          f"{1e3 * sim_s / max(steps, 1):.3f} ms/step")
 
 
 def obs_mode_table(args) -> None:
