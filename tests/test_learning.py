@@ -131,6 +131,30 @@ def test_training_loss_falls_and_resume_reproduces_an_uninterrupted_run(tmp_path
     assert torch.load(tmp_path / "b" / "toy.state.pt", weights_only=True)["step"] == 40  # safe to read
 
 
+def test_a_resumed_training_reports_the_time_and_loss_of_the_whole_training(tmp_path):
+    """A report's samples/s must not credit a resumed run with the steps of the runs before it, and a
+    run resumed at its end (nothing left to train) still reports the training's final loss."""
+    import time
+
+    net, loss = _toy_problem()
+
+    def slow_loss(step, rng, gen):
+        time.sleep(0.005)
+        return loss(step, rng, gen)
+
+    _, first = train(net, slow_loss, steps=20, lr=1e-2, seed=5, workdir=tmp_path, name="toy", checkpoint_every=20,
+                     log_every=10, progress=False)
+    net2, loss2 = _toy_problem()
+    _, second = train(net2, loss2, steps=40, lr=1e-2, seed=5, workdir=tmp_path, name="toy", checkpoint_every=20,
+                      log_every=10, progress=False)
+    assert second.seconds > first.seconds >= 20 * 0.005
+    times = [r["seconds"] for r in second.log]
+    assert times == sorted(times) and times[1] == first.log[-1]["seconds"]
+    net3, loss3 = _toy_problem()
+    _, done = train(net3, loss3, steps=40, lr=1e-2, seed=5, workdir=tmp_path, name="toy", progress=False)
+    assert done.final_loss == second.final_loss and done.seconds >= second.log[-1]["seconds"]
+
+
 class _Payload:
     """What an unsafe pickle could carry: loading it must not construct it."""
 

@@ -39,7 +39,9 @@ STATE_FORMAT = 2
 class TrainResult:
     steps: int
     final_loss: float
-    seconds: float  # wall time of this call (excludes earlier, resumed-from runs)
+    # wall time of the whole training, every run that a resume continued included: a report's
+    # samples/s and the rebuild's timings must not credit a resumed run with its predecessors' steps
+    seconds: float
     log: list[dict[str, float]]
 
 
@@ -88,7 +90,7 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
     torch.manual_seed(seed)
     opt = torch.optim.AdamW(module.parameters(), lr=lr, weight_decay=weight_decay)
     ema = copy.deepcopy(module).requires_grad_(False)
-    step, log = 0, []
+    step, log, before = 0, [], 0.0
     if resume and state_path.exists():
         st = load_state(state_path)
         module.load_state_dict(st["module"])
@@ -96,10 +98,17 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
         opt.load_state_dict(st["opt"])
         torch.set_rng_state(st["torch_rng"])
         step, log = int(st["step"]), list(st["log"])
+        # the earlier runs' training time (a state written before it was kept: its log's last time, the
+        # time of its last run only)
+        before = float(st.get("seconds", log[-1]["seconds"] if log else 0.0))
+
+    def elapsed() -> float:
+        return before + time.perf_counter() - t0
 
     def checkpoint() -> None:
         _save({"format": STATE_FORMAT, "module": module.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
-               "torch_rng": torch.get_rng_state(), "step": step, "log": log, "seed": seed}, state_path)
+               "torch_rng": torch.get_rng_state(), "step": step, "log": log, "seed": seed, "seconds": elapsed()},
+              state_path)
         write_log(log, workdir / f"{name}.log.csv")
 
     bar = None
@@ -107,7 +116,8 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
         from tqdm.auto import tqdm
 
         bar = tqdm(total=steps, initial=step, desc=f"train {name}", unit="step", dynamic_ncols=True)
-    t0, running, last = time.perf_counter(), [], float("nan")
+    # a run resumed at its end trains nothing: its final loss is the log's
+    t0, running, last = time.perf_counter(), [], log[-1]["loss"] if log else float("nan")
     module.train()
     while step < steps:
         rng, gen = step_rngs(seed, step)
@@ -125,7 +135,7 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
         running.append(float(loss.detach()))
         if step % log_every == 0 or step == steps:
             last = float(np.mean(running))
-            log.append({"step": step, "loss": last, "seconds": time.perf_counter() - t0})
+            log.append({"step": step, "loss": last, "seconds": elapsed()})
             running = []
             if bar is not None:
                 bar.set_postfix(loss=f"{last:.4f}")
@@ -138,7 +148,7 @@ def train(module: nn.Module, loss_fn: Callable[[int, np.random.Generator, torch.
     if not log or log[-1]["step"] != step:
         checkpoint()
     ema.eval()
-    return ema, TrainResult(step, last if log else float("nan"), time.perf_counter() - t0, log)
+    return ema, TrainResult(step, last if log else float("nan"), elapsed(), log)
 
 
 def write_log(log: list[dict[str, float]], path: Path) -> None:
