@@ -48,9 +48,12 @@ def cmd_data_generate(a: argparse.Namespace) -> int:
     rev = _revision(a)
     root = Path(a.out) if a.out else suite_root(a.suite, a.data_seed, rev)
     build_dataset(root, a.suite, a.data_seed, workers=a.workers or _default_workers(), progress=not a.quiet,
-                  revision=rev)
+                  revision=rev, eval_from_pack=not a.regenerate_eval)
     meta = json.loads((root / "dataset.json").read_text())
     print(f"dataset: {root}\ncounts: {json.dumps(meta['counts'])}\nhash: {meta['content_hash']}")
+    if "eval_from_pack" in meta:
+        print(f"evaluation splits: copied from the committed pack {meta['eval_from_pack']['pack']} "
+              "(--regenerate-eval generates them here)")
     return 0
 
 
@@ -337,6 +340,9 @@ def _add_data_parsers(sub) -> None:
     _suite_args(g, dataset=False)
     g.add_argument("--workers", type=int, default=0, help="processes (default: min(2, cores))")
     g.add_argument("--out", help="output folder (default: the cache)")
+    g.add_argument("--regenerate-eval", dest="regenerate_eval", action="store_true",
+                   help="generate the evaluation splits here too, instead of copying the committed eval pack's "
+                        "(data/eval); the dataset's hash then shows whether this machine reproduces the pack")
     g.add_argument("--quiet", action="store_true")
     u = g.add_argument_group("your own objects (instead of --suite; see h2g_bench/synth/user_objects.py)")
     u.add_argument("--objects", help="a folder of meshes (OBJ, STL, PLY, GLB/GLTF, OFF): one object each")

@@ -20,7 +20,66 @@ bit-exact tests compare with the committed artefact or with this platform's reco
 from __future__ import annotations
 
 import functools
+import os
 import platform
+import sys
+import warnings
+
+# The reference numeric platform: x86-64 with AVX2/FMA (NumPy's X86_V3, OpenBLAS's Haswell kernels).
+# Every committed artefact (packs, rows, checkpoints, tests/fixtures/platforms) was computed on it.
+# On an AVX-512 CPU the libraries would pick wider kernels that sum in another order, so importing
+# h2g_bench asks each of them for the AVX2 code path instead (pin_reference_simd). Each variable is the
+# library's own documented switch, read once when the library loads:
+REFERENCE_SIMD_ENV: dict[str, str] = {
+    # NumPy >= 2: its SIMD loops above X86_V3 are not dispatched to (numpy/_core/src/common/npy_cpu_dispatch)
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    # OpenBLAS (NumPy's and SciPy's copies): the Haswell (AVX2) kernels whatever the CPU
+    "OPENBLAS_CORETYPE": "Haswell",
+    # PyTorch's ATen kernels: the AVX2 build of each vectorised op
+    "ATEN_CPU_CAPABILITY": "avx2",
+    # MKL (PyTorch's BLAS on x86-64): conditional numerical reproducibility on the AVX2 code path
+    "MKL_CBWR": "AVX2",
+    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+    # oneDNN (PyTorch's convolutions): no instruction set above AVX2
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+    "DNNL_MAX_CPU_ISA": "AVX2",
+}
+NATIVE_SIMD_OPT_OUT = "H2G_BENCH_NATIVE_SIMD"
+
+
+def pin_reference_simd() -> list[str]:
+    """Ask NumPy, OpenBLAS, PyTorch, MKL and oneDNN for the reference (AVX2) kernels; the variables set.
+
+    Why: measured on 2026-12-20 on an AVX-512 AMD EPYC with the locked versions, unpinned, the
+    libraries ran AVX-512 kernels (``x86_64-AVX512_ICL-SkylakeX-…``) and the committed artefacts'
+    bits were not reproduced; pinned, the process reports the reference platform string. Only the
+    variables a user has not set are set (a user's choice wins), and ``H2G_BENCH_NATIVE_SIMD=1``
+    disables the pin for speed experiments (results then carry their own ``numeric_platform``).
+    Effective only before NumPy (and PyTorch) are loaded: importing ``h2g_bench`` first, as its
+    entry points and the tests do, guarantees it; otherwise a warning says the pin came too late.
+    On a CPU without AVX-512 the variables change nothing (the kernels chosen are the same).
+    """
+    if os.environ.get(NATIVE_SIMD_OPT_OUT, "") not in ("", "0"):
+        return []
+    set_now = [k for k in REFERENCE_SIMD_ENV if k not in os.environ]
+    for k in set_now:
+        os.environ[k] = REFERENCE_SIMD_ENV[k]
+    late = [m for m in ("numpy", "torch") if m in sys.modules]
+    if late and set_now and _loaded_above_reference():
+        warnings.warn(f"h2g_bench was imported after {' and '.join(late)}: the reference SIMD pin "
+                      f"({', '.join(set_now)}) cannot apply to them in this process, so results on an "
+                      "AVX-512 CPU may differ from the committed ones in the last bits (import h2g_bench "
+                      "first, or set the variables in the environment)", RuntimeWarning, stacklevel=3)
+    return set_now
+
+
+def _loaded_above_reference() -> bool:
+    """Whether an already-loaded NumPy dispatches above the reference (only then does a late pin matter)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__
+    except ImportError:
+        return False
+    return bool(__cpu_features__.get("X86_V4"))  # False where NPY_DISABLE_CPU_FEATURES removed it
 
 
 @functools.lru_cache(maxsize=1)

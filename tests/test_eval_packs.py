@@ -208,3 +208,55 @@ def test_the_committed_mini_revision_4_pack_is_the_default_suites_test_set_with_
         assert stats["displacement_m"][split]["within_radius"] == 0, split
         assert stats["motion_pct"][split].get("flip", 0.0) >= 30.0, (split, stats["motion_pct"][split])
     assert pack.meta["generator"]["revision"] == 4
+
+
+def test_a_suite_built_here_copies_its_evaluation_units_from_the_pack_and_generates_only_training():
+    """eval_from_pack: the test objects cost no CPU, the evaluation splits are the pack's bytes, and on the
+    pack's own platform the dataset is the full generation's, hash for hash (the pack records it)."""
+    from h2g_bench.numeric_platform import numeric_platform
+    from h2g_bench.synth.suites import ensure_suite
+
+    ds = Dataset(ensure_suite("smoke", workers=1, progress=False, revision=4))
+    pack = Dataset(committed_pack(pack_name("smoke", 0, 4)))
+    assert ds.meta["eval_from_pack"] == {"pack": "smoke-g4-seed0", "units": 3}
+    for s in EVAL_SPLITS:
+        assert ds.split_hash(s) == pack.split_hash(s), s
+    records = {p.stem: json.loads(p.read_text()) for p in (ds.root / "units").glob("*.json")}
+    assert {k for k, r in records.items() if r.get("from_pack")} == {f"test-{i:03d}" for i in range(3)}
+    assert all(r["seconds"] > 0 for k, r in records.items() if not k.startswith("test-"))  # generated here
+    if numeric_platform() == pack.meta["numeric_platform"]:
+        assert ds.hash == pack.meta["source_content_hash"]
+        assert ds.split_hash("train") == pack.meta["split_hashes"]["train"]
+
+
+def test_a_pack_without_an_evaluation_objects_mesh_is_refused_naming_the_object(tmp_path):
+    from h2g_bench.synth.suites import SUITES, plan_units, units_from_pack
+
+    bad = tmp_path / "pack"
+    shutil.copytree(committed_pack(pack_name("smoke", 0, 4)), bad)
+    shutil.rmtree(bad / "objects" / "test-001")
+    with pytest.raises(DatasetError, match="test-001"):
+        units_from_pack(plan_units(SUITES["smoke"]), bad, tmp_path / "out")
+    # a unit already recorded (a resumed build) is kept as it is, not overwritten from the pack
+    out = tmp_path / "resumed"
+    (out / "units").mkdir(parents=True)
+    (out / "units" / "test-000.json").write_text('{"mine": true}')
+    copied = units_from_pack(plan_units(SUITES["smoke"]), committed_pack(pack_name("smoke", 0, 4)), out)
+    assert copied == ["test-001", "test-002"] and json.loads((out / "units" / "test-000.json").read_text()) == {"mine": True}
+
+
+def test_data_generate_regenerate_eval_generates_the_evaluation_units_here(monkeypatch, tmp_path):
+    import h2g_bench.synth.suites as suites
+    from h2g_bench.cli import main
+
+    seen = []
+
+    def fake_build(root, *args, eval_from_pack=True, **kw):
+        seen.append(eval_from_pack)
+        (root / "dataset.json").parent.mkdir(parents=True, exist_ok=True)
+        (root / "dataset.json").write_text(json.dumps({"counts": {}, "content_hash": "x"}))
+
+    monkeypatch.setattr(suites, "build_dataset", fake_build)
+    for flags in ([], ["--regenerate-eval"]):
+        assert main(["data", "generate", "--suite", "smoke", "--out", str(tmp_path / "d"), "--quiet", *flags]) == 0
+    assert seen == [True, False]

@@ -107,3 +107,43 @@ def test_every_row_names_the_platform_it_was_computed_on_and_it_is_not_part_of_t
     _, rows = run(spec, episodes=smoke.episode_ids("test")[:1], out=tmp_path, progress=False)
     assert rows[0]["numeric_platform"] == numeric_platform()
     assert "numeric_platform" in CIRCUMSTANCE_FIELDS
+
+
+def _fresh(code: str, **env: str) -> str:
+    from h2g_bench.numeric_platform import REFERENCE_SIMD_ENV
+
+    base = {k: v for k, v in os.environ.items() if k not in REFERENCE_SIMD_ENV}
+    base.pop("H2G_BENCH_NATIVE_SIMD", None)
+    return subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def _cpu_has_avx2() -> bool:
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return bool(__cpu_features__.get("AVX2") and __cpu_features__.get("FMA3"))
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64" or not _cpu_has_avx2(), reason="the reference is x86-64 AVX2")
+def test_importing_the_package_first_computes_on_the_reference_kernels_whatever_the_cpu():
+    """On an AVX-512 CPU unpinned NumPy dispatches X86_V4/AVX512_ICL loops, OpenBLAS SkylakeX kernels
+    and ATen AVX512 ones: other bits than every committed artefact's. Importing h2g_bench first pins
+    all three to the AVX2 path, in the process and in the workers it spawns (they inherit the variables)."""
+    out = _fresh("import h2g_bench, torch; from h2g_bench.numeric_platform import simd_level, blas_core;"
+                 "print(simd_level(), blas_core(), torch.backends.cpu.get_cpu_capability())")
+    assert out.split() == ["X86_V3", "Haswell", "AVX2"]
+
+
+def test_the_pin_keeps_a_users_value_and_can_be_turned_off():
+    code = "import os, h2g_bench; print(os.environ.get('OPENBLAS_CORETYPE'), os.environ.get('ATEN_CPU_CAPABILITY'))"
+    assert _fresh(code, OPENBLAS_CORETYPE="Sandybridge").split() == ["Sandybridge", "avx2"]
+    assert _fresh(code, H2G_BENCH_NATIVE_SIMD="1").split() == ["None", "None"]
+
+
+def test_a_pin_that_comes_after_numpy_warns_only_where_numpy_already_runs_wider_kernels():
+    code = ("import warnings; warnings.simplefilter('error'); import numpy\n"
+            "try:\n    import h2g_bench; print('quiet')\nexcept RuntimeWarning as e:\n    print('warned')")
+    # a fresh process without the variables shows the CPU's own dispatch
+    native_wide = _fresh("import numpy._core._multiarray_umath as m; print(bool(m.__cpu_features__.get('X86_V4')))")
+    assert _fresh(code) == ("warned" if native_wide == "True" else "quiet")
+    assert _fresh(code, NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR") == "quiet"

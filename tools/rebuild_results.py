@@ -14,7 +14,16 @@ measured rebuild):
   episode file or checkpoint changed; the rows it sets aside (``*.jsonl.stale``) are removed after,
   since git keeps the old rows.
 
-Usage: python tools/rebuild_results.py [--revision N] [--only train|runs|leaderboard] [--train-jobs 2] [--dry-run]
+Usage: python tools/rebuild_results.py [--revision N] [--only data|train|runs|leaderboard] [--train-jobs 2]
+       [--stage DIR] [--install DIR] [--dry-run]
+
+A rebuild that spans several sittings trains into a staging folder outside the repository
+(``--stage ~/.cache/h2g-bench/rebuild-g4``: the same relative checkpoint paths, so each provenance reads
+as an in-place build's; only data and train steps run) and then moves the whole set in with one commit
+(``--install DIR``, then the runs). Why: git keeps every committed version of a checkpoint, and a
+submission's diffs are capped (256 MiB): committing the eleven checkpoints (~70 MB) staged in the
+repository and then moving them counted them four times (staged, moved, and the old set removed) and
+the whole submission of sessions 18–19 was refused for its size. Commit checkpoints once, in place.
 
 ``--train-jobs 2`` trains two checkpoints at once, each on one thread (an ablation that reuses
 CosmoH2G's Stage I waits for it): on 2 cores one training step takes 0.65 s on one thread against
@@ -31,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -73,20 +83,34 @@ RUNS_DIR = Path("leaderboard/runs")
 TIMES: list[tuple[str, float]] = []  # (step, wall seconds), printed at the end
 
 
-def sh(cmd: list[str], dry: bool, label: str = "") -> None:
+def sh(cmd: list[str], dry: bool, label: str = "", cwd: Path | None = None) -> None:
     print("+", " ".join(cmd), flush=True)
     if not dry:
         t = time.perf_counter()
-        subprocess.run(cmd, check=True)
+        subprocess.run(cmd, check=True, cwd=cwd)
         TIMES.append((label or " ".join(cmd[1:4]), time.perf_counter() - t))
 
 
-def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dry: bool) -> None:
+def install(stage: Path, dry: bool) -> None:
+    """Copy every staged checkpoint folder (a TRAIN entry under ``stage``) over the repository's."""
+    for method, out, _ in TRAIN:
+        src = stage / out
+        if not (src / "provenance.json").exists():
+            raise SystemExit(f"{src}: no staged checkpoint of {method}; train it first (--stage {stage})")
+    for _, out, _ in TRAIN:
+        print(f"+ install {stage / out} -> {out}", flush=True)
+        if not dry:
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.copytree(stage / out, out, ignore=shutil.ignore_patterns("train_state*"))
+
+
+def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dry: bool,
+              cwd: Path | None = None) -> None:
     """Run training commands ``(label, cmd, depends_on_label)``, ``n_parallel`` at a time, each with
     ``cores // n_parallel`` threads; a job starts once the job it depends on has finished."""
     if n_parallel <= 1:
         for label, cmd, _ in jobs:
-            sh(cmd, dry, f"train {label}")
+            sh(cmd, dry, f"train {label}", cwd)
         return
     threads = str(max(1, (os.cpu_count() or 2) // n_parallel))
     env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
@@ -98,7 +122,7 @@ def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dr
             if len(running) < n_parallel and (dep is None or dep in done):
                 print(f"+ [{threads} thread(s)]", " ".join(cmd), flush=True)
                 waiting.remove(job)
-                running[label] = (None if dry else subprocess.Popen(cmd, env=env), time.perf_counter())
+                running[label] = (None if dry else subprocess.Popen(cmd, env=env, cwd=cwd), time.perf_counter())
         if not running:  # only jobs whose dependency failed are left
             raise SystemExit(f"cannot start {[j[0] for j in waiting]}: what they depend on did not finish")
         time.sleep(0 if dry else 5)
@@ -132,8 +156,14 @@ def main() -> int:
     ap.add_argument("--only", choices=("data", "train", "runs", "leaderboard"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--train-jobs", type=int, default=1, help="checkpoints trained at once (threads split between them)")
+    ap.add_argument("--stage", type=Path, help="train into this folder instead of the repository (data and train only)")
+    ap.add_argument("--install", type=Path, help="copy a staged set of checkpoints into the repository, then go on")
     ap.add_argument("--dry-run", action="store_true")
     a = ap.parse_args()
+    if a.stage and a.only in ("runs", "leaderboard"):
+        raise SystemExit("--stage trains only: install the staged checkpoints (--install DIR) before the runs")
+    if a.install:
+        install(a.install.expanduser(), a.dry_run)
 
     from h2g_bench.data.io import Dataset
     from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite, suite_root
@@ -142,7 +172,8 @@ def main() -> int:
     rev = GENERATOR_REVISION if a.revision is None else a.revision
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]
     suite = ["--suite", "mini", "--data-revision", str(rev)]
-    steps = [a.only] if a.only else ["data", "train", "runs", "leaderboard"]
+    steps = [a.only] if a.only else ["data", "train"] if a.stage else ["data", "train", "runs", "leaderboard"]
+    stage = a.stage.expanduser().resolve() if a.stage else None
     if "data" in steps:
         sh([*cli, "data", "generate", *suite, "--workers", str(a.workers)], a.dry_run, "data generate")
     root = suite_root("mini", revision=rev)
@@ -153,7 +184,7 @@ def main() -> int:
     if "train" in steps:
         jobs = []
         for method, out, extra in TRAIN:
-            prov = Path(out) / "provenance.json"
+            prov = (stage or Path()) / out / "provenance.json"
             if prov.exists() and json.loads(prov.read_text()).get("split_hash") == train_hash:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
@@ -161,7 +192,9 @@ def main() -> int:
             sets = RGBD_TRAIN_SETS.get(method, []) if rev >= 4 else []
             jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
                                   *extra, *sets], dep))
-        train_all(jobs, a.train_jobs, a.dry_run)
+        if stage is not None:
+            stage.mkdir(parents=True, exist_ok=True)
+        train_all(jobs, a.train_jobs, a.dry_run, stage)
     if "runs" in steps:
         for method, split, label, sets in RUNS:
             cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),

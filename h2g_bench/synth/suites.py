@@ -44,7 +44,7 @@ from h2g_bench.data.io import (
     write_manifest,
 )
 from h2g_bench.data.meshes import load_mesh, obj_bytes
-from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS
+from h2g_bench.data.schema import FORMAT_VERSION, VIEWPOINTS, DatasetError
 from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.process_pool import single_threaded
 from h2g_bench.synth.eval_packs import EVAL_SPLITS, committed_pack, compare_with_pack, packs_dir
@@ -470,11 +470,16 @@ def revision_tag(revision: int) -> str:
 
 def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEED, workers: int = 1,
                   config: GeneratorConfig | None = None, progress: bool = True,
-                  revision: int = GENERATOR_REVISION) -> Path:
+                  revision: int = GENERATOR_REVISION, eval_from_pack: bool = True) -> Path:
     """Generate (or finish generating) a suite's dataset into ``root``.
 
     ``config`` overrides the revision's preset (experiments); the dataset then still names ``revision``
-    but records the config it was really built with.
+    but records the config it was really built with. ``eval_from_pack``: where the suite has a committed
+    eval pack (and no ``config`` override), its evaluation units are copied from the pack instead of
+    generated (:func:`units_from_pack`), so only the training and validation objects cost CPU: on
+    revision 4 that is about a tenth of ``mini``'s generation, and the evaluation splits are the
+    benchmark's one test set on every machine. ``False`` regenerates them here (to check that this
+    machine reproduces the pack: the dataset's hash then equals the pack's ``source_content_hash``).
     """
     from tqdm import tqdm
 
@@ -483,12 +488,59 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
     root = Path(root)
     (root / "units").mkdir(parents=True, exist_ok=True)
     units = plan_units(spec, seed)
+    pack = committed_pack(pack_name(suite, seed, revision)) if eval_from_pack and config is None else None
+    extra = {}
+    if pack is not None:
+        copied = units_from_pack(units, pack, root)
+        extra = {"eval_from_pack": {"pack": pack.name, "units": len(copied)}}
     t0 = time.perf_counter()
     bar = tqdm(total=len(units), desc=f"generating {suite}", unit="object", disable=not progress)
     records = run_units(units, root, cfg, workers, on_record=lambda _rec: bar.update())
     bar.close()
-    _write_dataset(root, f"h2g-synth-{suite}", suite, records, cfg, revision, seed, t0)
+    _write_dataset(root, f"h2g-synth-{suite}", suite, records, cfg, revision, seed, t0, extra)
     return root
+
+
+def units_from_pack(units: list[ObjectUnit], pack: Path, root: Path) -> list[str]:
+    """Write the records of the evaluation-only units (every ``test-NNN`` object) from a committed eval
+    pack into ``root``: each unit's episode files byte for byte, its object folder, and its manifest rows;
+    :func:`run_units` then reads them back instead of generating. The object ids copied.
+
+    A unit already recorded in ``root`` (generated here, or copied before) is left as it is: a resumed
+    build never mixes the two for one object. The record says ``from_pack``; its ``rejected`` counts are
+    the pack's build's and are not known here (empty), so ``dataset.json``'s rejections cover only what
+    was generated here.
+    """
+    import shutil
+
+    from h2g_bench.data.io import Dataset
+
+    packed = Dataset(pack)
+    by_object: dict[str, list[dict[str, Any]]] = {}
+    for r in packed.rows.values():
+        by_object.setdefault(r["object_id"], []).append(dict(r))
+    copied = []
+    for unit in units:
+        if not all(s.split in EVAL_SPLITS for s in unit.slots):
+            continue
+        record_path = root / "units" / f"{unit.object_id}.json"
+        if record_path.exists():
+            continue
+        src_obj = pack / "objects" / unit.object_id
+        if not (src_obj / "mesh.obj").exists():
+            raise DatasetError(pack / "objects", unit.object_id, "the eval pack lacks this evaluation object's mesh")
+        rows = sorted(by_object.get(unit.object_id, []), key=lambda r: r["episode_id"])
+        for r in rows:
+            dst = root / r["file"]
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(packed.episode_path(r["episode_id"]), dst)
+        shutil.copytree(src_obj, root / "objects" / unit.object_id, dirs_exist_ok=True)
+        record = {"object_id": unit.object_id, "category": unit.category,
+                  "family": rows[0].get("family", "") if rows else "", "rows": rows, "rejected": {},
+                  "slots": len(unit.slots), "seconds": 0.0, "from_pack": pack.name}
+        atomic_write_json(record_path, record)
+        copied.append(unit.object_id)
+    return copied
 
 
 def _write_dataset(root: Path, name: str, suite: str, records: list[dict[str, Any]], cfg: GeneratorConfig,
