@@ -192,3 +192,23 @@ def test_an_ablation_without_a_shipped_checkpoint_says_how_to_train_it(monkeypat
     monkeypatch.setattr(VARIANTS["cosmoh2g-quat"], "checkpoint_dir", tmp_path)
     with pytest.raises(CheckpointError, match="h2g-bench train --method cosmoh2g-quat"):
         make_method("cosmoh2g-quat")
+
+
+def test_batched_keyframes_are_the_sequential_ones_to_the_last_bits_and_leave_the_streams_alike(tiny_checkpoint, smoke):
+    """batch_keyframes (issue 21): Stage I's start and end in one batched run consume the numpy and torch
+    streams exactly as the two runs one after the other, so only the batch-2 arithmetic differs."""
+    m = CosmoH2G.load(tiny_checkpoint)
+    demo = smoke.demo(smoke.episode_ids("test")[0])
+    out = {}
+    for batched in (False, True):
+        m.config = type(m.config).from_json({**m.config.to_json(), "batch_keyframes": batched})
+        inp, gen = m.plan_inputs(demo, np.random.default_rng(3))
+        rng = np.random.default_rng(4)
+        Ws, We = m.keyframes(inp, rng, gen, "ddpm", 20)
+        out[batched] = (Ws, We, rng.random(), torch.randn(3, generator=gen))
+    for a, b in zip(out[False][:2], out[True][:2]):
+        assert np.abs(a - b).max() < 1e-5
+    assert out[False][2] == out[True][2] and torch.equal(out[False][3], out[True][3])
+    with pytest.raises(Exception, match="not an inference-time"):
+        make_method("cosmoh2g", tiny_checkpoint, use_contact_map=False)
+    assert make_method("cosmoh2g", tiny_checkpoint, batch_keyframes=True).config.batch_keyframes is True

@@ -50,6 +50,24 @@ def test_sampling_is_reproducible_from_the_generator():
     assert torch.equal(a, b) and not torch.equal(a, c)
 
 
+@pytest.mark.parametrize("sampler", ["ddpm", "ddim"])
+def test_a_batched_run_draws_each_samples_noise_as_consecutive_single_runs_would(sampler):
+    """sample_many is n sample() calls in one batch: with a row-wise model the rows are equal bit for
+    bit, and the generator ends where the n calls leave it (a later draw is unchanged too)."""
+    d = Diffusion(100)
+
+    def model(x, t):
+        return 0.5 * x + 0.01 * t[:, None, None].float()
+
+    g1, g2 = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+    one = [d.sample(model, (1, 4, 3), sampler=sampler, steps=25, generator=g1) for _ in range(3)]
+    many = d.sample_many(model, (1, 4, 3), 3, sampler=sampler, steps=25, generator=g2)
+    assert many.shape == (3, 4, 3)
+    for k in range(3):
+        assert torch.equal(many[k : k + 1], one[k])
+    assert torch.equal(torch.randn(2, generator=g1), torch.randn(2, generator=g2))
+
+
 def test_point_transformer_shapes_and_permutation_invariance():
     torch.manual_seed(0)
     enc = PointTransformerEncoder(in_features=1, planes=(16, 32), blocks=(1, 1), out_dim=24, k=8).eval()

@@ -73,15 +73,38 @@ class Diffusion:
         steps = int(min(max(steps, 1), self.num_steps))
         return np.unique(np.round(np.linspace(0, self.num_steps - 1, steps)).astype(int))[::-1]
 
+    def draw_noise(self, shape: tuple[int, ...], *, sampler: str, steps: int,
+                   generator: torch.Generator | None = None) -> list[torch.Tensor]:
+        """Every Gaussian draw one reverse run of ``shape`` makes, in :meth:`sample`'s order: x_T, then
+        one per ancestral DDPM step but the last (DDIM draws only x_T)."""
+        if sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler '{sampler}' (choose from {SAMPLERS})")
+        n = 1 + (len(self.timesteps(steps)) - 1 if sampler == "ddpm" else 0)
+        return [torch.randn(shape, generator=generator) for _ in range(n)]
+
+    @torch.no_grad()
+    def sample_many(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...],
+                    n: int, *, sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
+                    clip: float | None = None) -> torch.Tensor:
+        """``n`` runs of :meth:`sample` of ``shape`` as one batched run (``n * shape[0]`` rows, run ``k``'s
+        rows ``k * shape[0]`` on): each run's noise is drawn with the very calls ``n`` consecutive
+        ``sample`` calls would make, so only the network's batched arithmetic differs (last bits; a
+        small network spends most of a step in per-call overhead, hence the batch)."""
+        draws = [self.draw_noise(shape, sampler=sampler, steps=steps, generator=generator) for _ in range(n)]
+        noise = [torch.cat([d[i] for d in draws]) for i in range(len(draws[0]))]
+        return self.sample(model, (n * shape[0], *shape[1:]), sampler=sampler, steps=steps, clip=clip, noise=noise)
+
     @torch.no_grad()
     def sample(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...], *,
                sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
-               clip: float | None = None) -> torch.Tensor:
-        """Run the reverse process; ``model(x_t, t)`` → x̂₀ or ε̂. ``clip`` bounds x̂₀ (data units)."""
-        if sampler not in SAMPLERS:
-            raise ValueError(f"unknown sampler '{sampler}' (choose from {SAMPLERS})")
+               clip: float | None = None, noise: list[torch.Tensor] | None = None) -> torch.Tensor:
+        """Run the reverse process; ``model(x_t, t)`` → x̂₀ or ε̂. ``clip`` bounds x̂₀ (data units).
+        ``noise``: the run's draws (:meth:`draw_noise`) instead of drawing them from ``generator``; the
+        model never draws from it, so drawing them all first gives the same numbers as drawing each in turn."""
+        if noise is None:
+            noise = self.draw_noise(shape, sampler=sampler, steps=steps, generator=generator)
         ts = self.timesteps(steps)
-        x = torch.randn(shape, generator=generator)
+        x = noise[0]
         for i, t in enumerate(ts):
             a_t = float(self.abar[t])
             a_prev = float(self.abar[ts[i + 1]]) if i + 1 < len(ts) else 1.0
@@ -101,7 +124,7 @@ class Diffusion:
             mean = c0 * x0 + ct * x
             if i + 1 < len(ts):
                 var = beta * (1 - a_prev) / (1 - a_t)
-                x = mean + math.sqrt(max(var, 0.0)) * torch.randn(shape, generator=generator)
+                x = mean + math.sqrt(max(var, 0.0)) * noise[i + 1]
             else:
                 x = mean
         return x

@@ -220,6 +220,16 @@ class DiffusionMethod(SequenceMethod):
                                   steps=steps or cfg.sample_steps, generator=gen, clip=cfg.clip)
         return x[0].double().numpy()
 
+    def denoise_many(self, net: nn.Module, cond: Any, shape: tuple[int, ...], gen: torch.Generator,
+                     sampler: str | None, steps: int | None) -> list[np.ndarray]:
+        """:meth:`denoise` for each row of a batched ``cond`` (``len(cond)`` samples of ``shape``) in one
+        batched reverse run, each with the noise its own ``denoise`` call, in row order, would draw."""
+        cfg = self.config
+        x = self.diffusion.sample_many(lambda x_t, t: net(x_t, t, cond), shape, len(cond),
+                                       sampler=sampler or cfg.sampler, steps=steps or cfg.sample_steps,
+                                       generator=gen, clip=cfg.clip)
+        return [row.double().numpy() for row in x]
+
     def sequence_loss(self, cond: Any, target: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
         return self.denoising_loss(self.model, cond, target, gen)
 

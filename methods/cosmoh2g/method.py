@@ -64,6 +64,7 @@ class CosmoH2GMethod(DiffusionMethod):
     config_class = CosmoH2GConfig
     checkpoint_dir = CHECKPOINT_DIR
     stage1: KeyframeDenoiser
+    inference_settings = ("sampler", "sample_steps", "batch_keyframes")
 
     def build(self) -> None:
         self.stage1 = KeyframeDenoiser(self.config).eval()
@@ -171,8 +172,15 @@ class CosmoH2GMethod(DiffusionMethod):
                   steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Stage I: world TCP poses at the starting and terminal frames."""
         cfg: CosmoH2GConfig = self.config
+        origins = (inp.origin_start, inp.origin_end)
+        if cfg.batch_keyframes:  # both keyframes in one batched reverse run, the same draws in the same order
+            arrays = [self._stage1_arrays(inp, which, rng, np.eye(3))[:3] for which in ("start", "end")]
+            X, C, Hh = (torch.stack([as_tensor(a[k]) for a in arrays]) for k in range(3))
+            codes = self.denoise_many(self.stage1, self.stage1.encode(X, C, Hh), (1, self.stage1.action_dim), gen,
+                                      sampler, steps)
+            return tuple(decode_pose(c, cfg.representation, o, cfg.scale) for c, o in zip(codes, origins))
         out = []
-        for which, o in (("start", inp.origin_start), ("end", inp.origin_end)):
+        for which, o in zip(("start", "end"), origins):
             X, C, Hh, _ = self._stage1_arrays(inp, which, rng, np.eye(3))
             cond = self.stage1.encode(as_tensor(X)[None], as_tensor(C)[None], as_tensor(Hh)[None])
             code = self.denoise(self.stage1, cond, (1, self.stage1.action_dim), gen, sampler, steps)
