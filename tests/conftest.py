@@ -17,10 +17,17 @@ os.environ.setdefault("H2G_BENCH_CACHE", str(TEST_CACHE))
 
 @pytest.fixture(scope="session")
 def smoke_generated() -> Path:
-    """The smoke suite exactly as this machine generates it (its bytes depend on the numeric platform)."""
-    from h2g_bench.synth.suites import ensure_suite
+    """The smoke suite exactly as this machine generates it (its bytes depend on the numeric platform):
+    its evaluation units too, not copied from the committed pack as a default build does."""
+    import json
 
-    return ensure_suite("smoke", workers=1, progress=False)
+    from h2g_bench.synth.suites import build_dataset, suite_root
+
+    root = suite_root("smoke")
+    meta = root / "dataset.json"
+    if not meta.exists() or "eval_from_pack" in json.loads(meta.read_text()):
+        build_dataset(root, "smoke", workers=1, progress=False, eval_from_pack=False)
+    return root
 
 
 @pytest.fixture(scope="session")

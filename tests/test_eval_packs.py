@@ -260,3 +260,24 @@ def test_data_generate_regenerate_eval_generates_the_evaluation_units_here(monke
     for flags in ([], ["--regenerate-eval"]):
         assert main(["data", "generate", "--suite", "smoke", "--out", str(tmp_path / "d"), "--quiet", *flags]) == 0
     assert seen == [True, False]
+
+
+def test_regenerating_a_suite_built_from_the_pack_generates_its_evaluation_units_anew(tmp_path, monkeypatch):
+    import h2g_bench.synth.suites as suites
+
+    root = tmp_path / "suite"
+    (root / "units").mkdir(parents=True)
+    suites.units_from_pack(suites.plan_units(suites.SUITES["smoke"]), committed_pack(pack_name("smoke", 0, 4)), root)
+    (root / "units" / "train-0000.json").write_text('{"generated": "here"}')
+    seen = []
+
+    def stop(units, root_, cfg, workers=1, on_record=None):
+        seen.append(sorted(p.stem for p in (root_ / "units").glob("*.json")))
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(suites, "run_units", stop)
+    for flag in (True, False):
+        with pytest.raises(RuntimeError, match="stop"):
+            suites.build_dataset(root, "smoke", revision=4, progress=False, eval_from_pack=flag)
+    # kept while the pack serves; with eval_from_pack=False only the units generated here remain to resume
+    assert seen == [["test-000", "test-001", "test-002", "train-0000"], ["train-0000"]]

@@ -489,14 +489,18 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
     (root / "units").mkdir(parents=True, exist_ok=True)
     units = plan_units(spec, seed)
     pack = committed_pack(pack_name(suite, seed, revision)) if eval_from_pack and config is None else None
-    extra = {}
+    if not eval_from_pack:  # asked to generate them here: units copied earlier are generated now
+        for rec in (root / "units").glob("*.json"):
+            if json.loads(rec.read_text()).get("from_pack"):
+                rec.unlink()
     if pack is not None:
-        copied = units_from_pack(units, pack, root)
-        extra = {"eval_from_pack": {"pack": pack.name, "units": len(copied)}}
+        units_from_pack(units, pack, root)
     t0 = time.perf_counter()
     bar = tqdm(total=len(units), desc=f"generating {suite}", unit="object", disable=not progress)
     records = run_units(units, root, cfg, workers, on_record=lambda _rec: bar.update())
     bar.close()
+    copied = [r["from_pack"] for r in records if r.get("from_pack")]
+    extra = {"eval_from_pack": {"pack": copied[0], "units": len(copied)}} if copied else {}
     _write_dataset(root, f"h2g-synth-{suite}", suite, records, cfg, revision, seed, t0, extra)
     return root
 
