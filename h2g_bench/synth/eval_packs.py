@@ -62,13 +62,14 @@ def packs_dir() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[2] / "data" / "eval"
 
 
-def _copy_episodes(src: Dataset, rows: list[dict], out: Path) -> None:
-    """The episode files of ``rows`` (byte for byte) and their objects' folders, from ``src`` into ``out``."""
+def copy_episodes(src: Dataset, rows: list[dict], out: Path, objects: list[str] | None = None) -> None:
+    """The episode files of ``rows`` (byte for byte) and the folders of their objects (or of ``objects``),
+    from ``src`` into ``out``."""
     for r in rows:
         dst = out / r["file"]
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(src.episode_path(r["episode_id"]), dst)
-    for obj in sorted({r["object_id"] for r in rows}):
+    for obj in sorted({r["object_id"] for r in rows} if objects is None else objects):
         shutil.copytree(src.mesh_path(obj).parent, out / "objects" / obj, dirs_exist_ok=True)
 
 
@@ -86,7 +87,7 @@ def write_pack(source: str | Path, out: str | Path) -> str:
     rows = [r for r in src.rows.values() if r["split"] in EVAL_SPLITS]
     if not rows:
         raise DatasetError(src.root / "manifest.csv", "split", f"no episodes of {', '.join(EVAL_SPLITS)}")
-    _copy_episodes(src, rows, out)
+    copy_episodes(src, rows, out)
     write_manifest(out / "manifest.csv", rows)
     meta = {k: v for k, v in src.meta.items() if k not in ("content_hash", "counts")}
     meta.update(eval_pack=True, source_content_hash=src.hash,
@@ -139,8 +140,8 @@ def with_committed_eval_splits(root: str | Path, name: str, out: str | Path) -> 
     if tmp.exists():
         shutil.rmtree(tmp)
     keep = [r for r in src.rows.values() if r["split"] not in EVAL_SPLITS]
-    _copy_episodes(src, keep, tmp)
-    _copy_episodes(packed, list(packed.rows.values()), tmp)
+    copy_episodes(src, keep, tmp)
+    copy_episodes(packed, list(packed.rows.values()), tmp)
     rows = keep + list(packed.rows.values())
     write_manifest(tmp / "manifest.csv", rows)
     meta = {**src.meta, "overlay_of": stamp,
@@ -177,5 +178,5 @@ def compare_with_pack(root: str | Path, name: str, splits: tuple[str, ...] = EVA
             for s in present if here.split_hash(s) != committed.get(s)]
 
 
-__all__ = ["EVAL_SPLITS", "PACK_HASHES", "SCORED_SPLITS", "committed_pack", "compare_with_pack", "packs_dir",
-           "scored_split_hash", "with_committed_eval_splits", "write_pack"]
+__all__ = ["EVAL_SPLITS", "PACK_HASHES", "SCORED_SPLITS", "committed_pack", "compare_with_pack", "copy_episodes",
+           "packs_dir", "scored_split_hash", "with_committed_eval_splits", "write_pack"]

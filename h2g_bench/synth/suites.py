@@ -515,9 +515,8 @@ def units_from_pack(units: list[ObjectUnit], pack: Path, root: Path) -> list[str
     the pack's build's and are not known here (empty), so ``dataset.json``'s rejections cover only what
     was generated here.
     """
-    import shutil
-
     from h2g_bench.data.io import Dataset
+    from h2g_bench.synth.eval_packs import copy_episodes
 
     packed = Dataset(pack)
     by_object: dict[str, list[dict[str, Any]]] = {}
@@ -530,15 +529,10 @@ def units_from_pack(units: list[ObjectUnit], pack: Path, root: Path) -> list[str
         record_path = root / "units" / f"{unit.object_id}.json"
         if record_path.exists():
             continue
-        src_obj = pack / "objects" / unit.object_id
-        if not (src_obj / "mesh.obj").exists():
+        if not packed.mesh_path(unit.object_id).exists():
             raise DatasetError(pack / "objects", unit.object_id, "the eval pack lacks this evaluation object's mesh")
         rows = sorted(by_object.get(unit.object_id, []), key=lambda r: r["episode_id"])
-        for r in rows:
-            dst = root / r["file"]
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(packed.episode_path(r["episode_id"]), dst)
-        shutil.copytree(src_obj, root / "objects" / unit.object_id, dirs_exist_ok=True)
+        copy_episodes(packed, rows, root, objects=[unit.object_id])  # the mesh even where no case was kept
         record = {"object_id": unit.object_id, "category": unit.category,
                   "family": rows[0].get("family", "") if rows else "", "rows": rows, "rejected": {},
                   "slots": len(unit.slots), "seconds": 0.0, "from_pack": pack.name}
