@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from h2g_bench.leaderboard import write_leaderboard
 
 ROOT = Path(__file__).resolve().parent.parent / "leaderboard"
@@ -19,13 +21,9 @@ def test_committed_tables_regenerate_byte_for_byte(tmp_path):
 
 def test_the_rebuild_tool_covers_every_committed_run_and_shipped_checkpoint():
     """tools/rebuild_results.py must reproduce everything committed, so a revision switch misses nothing."""
-    import importlib.util
-
     from h2g_bench.registry import available_methods, get_method_class
 
-    spec = importlib.util.spec_from_file_location("rebuild", ROOT.parent / "tools" / "rebuild_results.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = _rebuild_tool()
     planned = {f"{label or method}__{split}__seed0.jsonl" for method, split, label, _ in tool.RUNS}
     committed = {f.name for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl")}
     assert planned == committed
@@ -36,3 +34,35 @@ def test_the_rebuild_tool_covers_every_committed_run_and_shipped_checkpoint():
         if getattr(cls, "learned", False) and cls.__module__.startswith("h2g_bench.methods."):
             shipped.add(cls.shipped_checkpoint().resolve())
     assert shipped and shipped == trained
+
+
+def _rebuild_tool():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rebuild", ROOT.parent / "tools" / "rebuild_results.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_a_staged_rebuild_installs_every_checkpoint_or_none(tmp_path, monkeypatch):
+    """--stage trains outside the repository; --install copies the whole set in (without resume state),
+    and refuses a set with a checkpoint missing before copying anything."""
+    tool = _rebuild_tool()
+    monkeypatch.chdir(tmp_path)
+    stage = tmp_path / "stage"
+    entries = [("a", "methods/a/checkpoints/a-cpu-mini", []), ("b", "methods/b/checkpoints/b-cpu-mini", [])]
+    for _, out, _ in entries[:1]:
+        (stage / out / "train_state").mkdir(parents=True)
+        (stage / out / "provenance.json").write_text("{}")
+        (stage / out / "model.pt").write_bytes(b"new")
+    old = tmp_path / entries[0][1]
+    old.mkdir(parents=True)
+    (old / "model.pt").write_bytes(b"old")
+    with pytest.raises(SystemExit, match="b-cpu-mini"):
+        tool.install(stage, entries, dry=False)
+    assert (old / "model.pt").read_bytes() == b"old"  # nothing was copied
+    tool.install(stage, entries[:1], dry=False)
+    assert (old / "model.pt").read_bytes() == b"new" and not (old / "train_state").exists()
+    # the 2-D-flow Im2Flow2Act exists only where the captures have depth (revision 4 on)
+    assert tool.RGBD_TRAIN[0] not in tool.trained(3) and tool.RGBD_TRAIN[0] in tool.trained(4)

@@ -64,7 +64,9 @@ TRAIN = [
 ]
 # what a training changes from generator revision 4 on, whose captures are RGB-D: Im2Flow2Act takes the
 # 3-D object flow its own pipeline derives from depth (issue 19 item 4); revisions ≤ 3 have 2-D tracks only
-RGBD_TRAIN_SETS = {"im2flow2act": ["--set", "flow=3d"]}
+RGBD_TRAIN_SETS = {"methods/im2flow2act/checkpoints/im2flow2act-cpu-mini": ["--set", "flow=3d"]}
+# and, to report what the 3-D flow gave it, the same method on the 2-D flow (the only flow before revision 4)
+RGBD_TRAIN = [("im2flow2act", "methods/im2flow2act/checkpoints/im2flow2act-2d-cpu-mini", [])]
 # (method, split, label, --set overrides)
 RUNS = [
     *[(m, s, "", []) for s in ("test", "hand-scale", "viewpoint") for m in ("oracle", "noop", "cosmoh2g")],
@@ -77,6 +79,11 @@ RUNS = [
                                     "mimicfunc", "3dflowaction")],
     ("im2flow2act", "test", "im2flow2act-ddpm50", ["sampler=ddpm", "sample_steps=50"]),
 ]
+# from revision 4 on (RGB-D captures): the track-based baselines once more without the depth readings,
+# on the same tracks, and Im2Flow2Act on 2-D flow, to report what depth gave each (issue 19 item 4);
+# a fifth element is the checkpoint the run uses
+RGBD_RUNS = [*[(m, "test", f"{m}-mono", ["use_depth=false"]) for m in ("mimicfunc", "3dflowaction")],
+             ("im2flow2act", "test", "im2flow2act-2d", [], RGBD_TRAIN[0][1])]
 RUNS_DIR = Path("leaderboard/runs")
 
 
@@ -91,13 +98,18 @@ def sh(cmd: list[str], dry: bool, label: str = "", cwd: Path | None = None) -> N
         TIMES.append((label or " ".join(cmd[1:4]), time.perf_counter() - t))
 
 
-def install(stage: Path, dry: bool) -> None:
-    """Copy every staged checkpoint folder (a TRAIN entry under ``stage``) over the repository's."""
-    for method, out, _ in TRAIN:
+def trained(rev: int) -> list[tuple[str, str, list[str]]]:
+    """The checkpoints a rebuild on revision ``rev`` trains, in dependency order."""
+    return TRAIN + (RGBD_TRAIN if rev >= 4 else [])
+
+
+def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -> None:
+    """Copy every staged checkpoint folder (``entries`` under ``stage``) over the repository's."""
+    for method, out, _ in entries:
         src = stage / out
         if not (src / "provenance.json").exists():
             raise SystemExit(f"{src}: no staged checkpoint of {method}; train it first (--stage {stage})")
-    for _, out, _ in TRAIN:
+    for _, out, _ in entries:
         print(f"+ install {stage / out} -> {out}", flush=True)
         if not dry:
             shutil.rmtree(out, ignore_errors=True)
@@ -162,14 +174,14 @@ def main() -> int:
     a = ap.parse_args()
     if a.stage and a.only in ("runs", "leaderboard"):
         raise SystemExit("--stage trains only: install the staged checkpoints (--install DIR) before the runs")
-    if a.install:
-        install(a.install.expanduser(), a.dry_run)
 
     from h2g_bench.data.io import Dataset
     from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite, suite_root
 
     started = time.perf_counter()
     rev = GENERATOR_REVISION if a.revision is None else a.revision
+    if a.install:
+        install(a.install.expanduser(), trained(rev), a.dry_run)
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]
     suite = ["--suite", "mini", "--data-revision", str(rev)]
     steps = [a.only] if a.only else ["data", "train"] if a.stage else ["data", "train", "runs", "leaderboard"]
@@ -183,22 +195,22 @@ def main() -> int:
         train_hash = Dataset(ensure_suite("mini", revision=rev, workers=a.workers)).split_hash("train")
     if "train" in steps:
         jobs = []
-        for method, out, extra in TRAIN:
+        for method, out, extra in trained(rev):
             prov = (stage or Path()) / out / "provenance.json"
             if prov.exists() and json.loads(prov.read_text()).get("split_hash") == train_hash:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
             dep = next((m for m, o, _ in TRAIN if o in extra), None)  # the checkpoint its --stage1-from names
-            sets = RGBD_TRAIN_SETS.get(method, []) if rev >= 4 else []
+            sets = RGBD_TRAIN_SETS.get(out, []) if rev >= 4 else []
             jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
                                   *extra, *sets], dep))
         if stage is not None:
             stage.mkdir(parents=True, exist_ok=True)
         train_all(jobs, a.train_jobs, a.dry_run, stage)
     if "runs" in steps:
-        for method, split, label, sets in RUNS:
+        for method, split, label, sets, *checkpoint in RUNS + (RGBD_RUNS if rev >= 4 else []):
             cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),
-                   "--out", str(RUNS_DIR), "--resume", "--quiet"]
+                   "--out", str(RUNS_DIR), "--resume", "--quiet", *(["--checkpoint", *checkpoint] if checkpoint else [])]
             for s in sets:
                 cmd += ["--set", s]
             if label:
