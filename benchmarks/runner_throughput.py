@@ -31,7 +31,7 @@ def main() -> None:
     eps = Dataset(root).episode_ids(args.split, include_flagged=False)[: args.limit]
     spec = RunSpec(method=args.method, suite=args.suite, split=args.split, dataset_root=str(root))
     print(f"{'workers':>7s} {'episodes':>8s} {'wall s':>7s} {'eps/s':>6s} {'speed-up':>8s} "
-          f"{'plan %':>6s} {'sim %':>6s} {'score %':>7s} {'reset %':>7s}")
+          f"{'plan %':>6s} {'sim %':>6s} {'score %':>7s} {'arm %':>6s} {'reset %':>7s}")
     base = None
     for w in (1, 2):
         with tempfile.TemporaryDirectory() as d:
@@ -40,11 +40,11 @@ def main() -> None:
             wall = time.perf_counter() - t
         rate = len(rows) / wall
         base = base or rate
-        keys = ("plan_s", "sim_s", "score_s", "reset_s", "total_s")
+        keys = ("plan_s", "sim_s", "score_s", "arm_s", "reset_s", "total_s")
         tot = {k: float(np.sum([r.get(k) or 0.0 for r in rows])) for k in keys}
-        share = {k: 100 * tot[k] / tot["total_s"] for k in ("plan_s", "sim_s", "score_s", "reset_s")}
+        share = {k: 100 * tot[k] / tot["total_s"] for k in keys[:-1]}
         print(f"{w:7d} {len(rows):8d} {wall:7.1f} {rate:6.2f} {rate / base:8.2f} {share['plan_s']:6.1f} "
-              f"{share['sim_s']:6.1f} {share['score_s']:7.1f} {share['reset_s']:7.1f}")
+              f"{share['sim_s']:6.1f} {share['score_s']:7.1f} {share['arm_s']:6.1f} {share['reset_s']:7.1f}")
 
 
 if __name__ == "__main__":

@@ -68,7 +68,7 @@ from h2g_bench.vcs import code_commit
 if TYPE_CHECKING:
     from h2g_bench.data.io import Dataset
 
-TIMING_FIELDS = ("plan_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
+TIMING_FIELDS = ("plan_s", "arm_s", "reset_s", "sim_s", "score_s", "total_s", "finished_at")
 # Where and when a row was computed, not what it says: a rerun on a later commit that leaves the
 # numbers unchanged is the same result (``code_commit`` flags edited code for a reader, not for equality).
 # ``numeric_platform`` (h2g_bench.numeric_platform) says which bits to expect on a rerun; it is where,

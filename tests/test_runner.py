@@ -38,6 +38,10 @@ def test_one_and_two_workers_give_identical_rows(smoke, tmp_path):
     key = lambda r: r["episode_id"]  # noqa: E731
     assert [comparable(r) for r in sorted(a, key=key)] == [comparable(r) for r in sorted(b, key=key)]
     assert all(r["status"] == "ok" and r["success"] for r in a)
+    # the set-up time is split: the executor's arm choice apart from the env's reset
+    for r in a:
+        parts = [r[k] for k in ("plan_s", "arm_s", "reset_s", "sim_s", "score_s")]
+        assert all(v >= 0 for v in parts) and r["arm_s"] > 0 and sum(parts) <= r["total_s"] + 1e-3
 
 
 def test_comparable_ignores_when_and_at_which_commit_a_row_was_computed():

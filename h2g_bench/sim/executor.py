@@ -143,6 +143,7 @@ def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None) -> Exe
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     arm, flip, arm_report = choose_arm(plan, rng=rng, arms=ARMS if plan.arm == "auto" else (plan.arm,))
+    t_arm = time.perf_counter()
     if flip:
         plan = flipped(plan)
     options = {"episode": episode, "arm": arm}
@@ -177,6 +178,8 @@ def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None) -> Exe
         arm=arm,
         metrics=metrics,
         trajectory=base.trajectory(),
-        timings={"reset_s": t_reset - t0, "sim_s": t_sim - t_reset, "score_s": t_score - t_sim},
+        # the arm choice (IK over the plan's checkpoints for each arm and grasp symmetry) apart from the
+        # env's reset, so a benchmark sees which of the two an episode's set-up time is
+        timings={"arm_s": t_arm - t0, "reset_s": t_reset - t_arm, "sim_s": t_sim - t_reset, "score_s": t_score - t_sim},
         error="" if status == "ok" else f"IK failed on {ik_fail_plan}/{steps_plan} plan steps",
     )
