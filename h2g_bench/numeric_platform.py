@@ -37,8 +37,8 @@ REFERENCE_SIMD_ENV: dict[str, str] = {
     "OPENBLAS_CORETYPE": "Haswell",
     # PyTorch's ATen kernels: the AVX2 build of each vectorised op
     "ATEN_CPU_CAPABILITY": "avx2",
-    # MKL (PyTorch's BLAS on x86-64): conditional numerical reproducibility on the AVX2 code path
-    "MKL_CBWR": "AVX2",
+    # MKL (PyTorch's BLAS on x86-64): no instruction set above AVX2. Not MKL_CBWR: its reproducible mode
+    # may take other paths than an AVX2 machine's default, whose results the committed artefacts hold
     "MKL_ENABLE_INSTRUCTIONS": "AVX2",
     # oneDNN (PyTorch's convolutions): no instruction set above AVX2
     "ONEDNN_MAX_CPU_ISA": "AVX2",
@@ -52,7 +52,11 @@ def pin_reference_simd() -> list[str]:
 
     Why: measured on 2026-12-20 on an AVX-512 AMD EPYC with the locked versions, unpinned, the
     libraries ran AVX-512 kernels (``x86_64-AVX512_ICL-SkylakeX-…``) and the committed artefacts'
-    bits were not reproduced; pinned, the process reports the reference platform string. Only the
+    bits were not reproduced; pinned, the process reports the reference platform string and
+    reproduces every NumPy/SciPy/MuJoCo-side artefact (generated datasets, the oracle's, ``computed``'s
+    and ``retarget``'s rows) bit for bit. The networks are only as close as the tests' tolerances: with
+    ATen on its AVX2 kernels, one chaotic CosmoH2G-matrix plan still took another branch than the AVX2
+    machine's (``tests/test_shipped_checkpoints.py``), so torch-side bits are not claimed. Only the
     variables a user has not set are set (a user's choice wins), and ``H2G_BENCH_NATIVE_SIMD=1``
     disables the pin for speed experiments (results then carry their own ``numeric_platform``).
     Effective only before NumPy (and PyTorch) are loaded: importing ``h2g_bench`` first, as its

@@ -9,6 +9,7 @@ function as an argument so that it needs nothing from the runner (no import cycl
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -21,8 +22,13 @@ def run_on_ray(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: list[Any]
         raise RuntimeError("the Ray executor needs Ray: pip install 'h2g-bench[ray]'") from e
 
     if not ray.is_initialized():
+        # Ray's workers do not inherit this process's environment: hand them the reference-SIMD pin
+        # (numeric_platform.pin_reference_simd), or their rows are another platform's bits
+        from h2g_bench.numeric_platform import NATIVE_SIMD_OPT_OUT, REFERENCE_SIMD_ENV
+
+        pinned = {k: os.environ[k] for k in (*REFERENCE_SIMD_ENV, NATIVE_SIMD_OPT_OUT) if k in os.environ}
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
+                 runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", **pinned}})
     remote = ray.remote(num_cpus=1, max_retries=0)(_call)
     pending = {remote.remote(fn, t): t for t in tasks}
     while pending:

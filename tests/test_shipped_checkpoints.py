@@ -76,13 +76,14 @@ def test_committed_test_rows_come_from_the_shipped_weights(name):
 
 # The farthest (m) any smoke test episode's planned grasp lay from the true hand contact centre at
 # the grasp frame, measured with the shipped weights (DDIM, 10 steps, rng 0; smoke revision 3,
-# torch 2.13.0 CPU), the larger of two numeric platforms' (h2g_bench.numeric_platform: the machines of
-# sessions 1-13, and an AVX2-only EPYC where cosmoh2g-matrix's plan on test-000-00 took another branch
-# of the position optimisation, 29.2 mm instead of 16.0). The test allows 1.5 times as much: loose for
+# torch 2.13.0 CPU), the largest of the numeric platforms' (h2g_bench.numeric_platform: the machines of
+# sessions 1-13, an AVX2-only EPYC where cosmoh2g-matrix's plan on test-000-00 took another branch of
+# the position optimisation, 29.2 mm instead of 16.0, and an AVX-512 EPYC pinned to the AVX2 kernels,
+# where it took a third, 63.6 mm; its other four plans lie 10-16 mm off). The test allows 1.5 times as much: loose for
 # sampling noise, tight enough that a decoding or frame error (poses off by decimetres, or at the
 # origin) fails. The spread is the methods' own: the weak single-stage baselines grasp far from the object.
 GRASP_OFFSET_M = {
-    "cosmoh2g": 0.0160, "cosmoh2g-matrix": 0.0292, "cosmoh2g-no-contact-map": 0.0160,
+    "cosmoh2g": 0.0160, "cosmoh2g-matrix": 0.0636, "cosmoh2g-no-contact-map": 0.0160,
     "cosmoh2g-no-end-action": 0.0160, "cosmoh2g-quat": 0.1943, "direct": 0.0268, "dit": 0.0315,
     "track2act": 0.0373, "act": 0.0504, "im2flow2act": 0.3317, "diffusion-policy": 0.5054,
 }
