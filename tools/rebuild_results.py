@@ -200,10 +200,12 @@ def main() -> int:
             if prov.exists() and json.loads(prov.read_text()).get("split_hash") == train_hash:
                 print(f"= {method}: checkpoint current ({out})")
                 continue
-            dep = next((m for m, o, _ in TRAIN if o in extra), None)  # the checkpoint its --stage1-from names
+            # jobs are named by their folder (two may train one method); one waits for the checkpoint
+            # its --stage1-from names
+            dep = next((Path(o).name for _m, o, _ in TRAIN if o in extra), None)
             sets = RGBD_TRAIN_SETS.get(out, []) if rev >= 4 else []
-            jobs.append((method, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out, "--quiet",
-                                  *extra, *sets], dep))
+            jobs.append((Path(out).name, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out,
+                                          "--quiet", *extra, *sets], dep))
         if stage is not None:
             stage.mkdir(parents=True, exist_ok=True)
         train_all(jobs, a.train_jobs, a.dry_run, stage)
