@@ -26,7 +26,8 @@ import sys
 import warnings
 
 # The reference numeric platform: x86-64 with AVX2/FMA (NumPy's X86_V3, OpenBLAS's Haswell kernels).
-# Every committed artefact (packs, rows, checkpoints, tests/fixtures/platforms) was computed on it.
+# The committed eval packs and the recordings in tests/fixtures/platforms were computed on it, and so is
+# everything rebuilt from revision 4 on (revision 3's rows are older machines': see the module doc).
 # On an AVX-512 CPU the libraries would pick wider kernels that sum in another order, so importing
 # h2g_bench asks each of them for the AVX2 code path instead (pin_reference_simd). Each variable is the
 # library's own documented switch, read once when the library loads:
