@@ -15,12 +15,14 @@ can use.
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import time
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.geometry import make_pose, rot_z
 from h2g_bench.sim.kinematics import arm_kinematics
 from h2g_bench.sim.robot import ARMS

@@ -12,6 +12,9 @@
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import json
 import time
@@ -19,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
 from h2g_bench.metrics import bootstrap_mean
 from h2g_bench.synth.suites import ensure_suite

@@ -12,12 +12,14 @@ grasp, holds, place, settle: a real plan's steps, with the held poses the moving
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import time
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.geometry import pose_to_pos_quat
 
 

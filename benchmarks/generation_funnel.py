@@ -17,6 +17,9 @@ across it (y–z), against ``max_centre_offset``. ``--set`` changes fields of th
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import collections
 import dataclasses
@@ -24,7 +27,6 @@ import time
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.learning.fit import parse_overrides
 from h2g_bench.synth import generator as gen
 from h2g_bench.synth.hand import HandModel

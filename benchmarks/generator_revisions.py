@@ -15,6 +15,9 @@ flagged by the oracle replay, episodes kept per slot, and CPU seconds per kept e
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import dataclasses
 import tempfile
@@ -22,7 +25,6 @@ import time
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.synth.generator import GeneratorConfig
 from h2g_bench.synth.suites import REVISIONS, SUITES, generator_config, object_id, plan_units, run_units
 

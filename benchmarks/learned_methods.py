@@ -11,6 +11,9 @@ seconds per episode, as measured during the run) — so the table describes exac
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import json
 from pathlib import Path
@@ -18,7 +21,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-import h2g_bench  # noqa: F401
 from h2g_bench.registry import available_methods, get_method_class
 
 

@@ -10,11 +10,13 @@ model cannot lift, set by how far the UMI's TCP sits from the hand's contact cen
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
 from h2g_bench.geometry import invert_pose
 from h2g_bench.metrics import trajectory_similarity

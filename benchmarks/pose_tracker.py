@@ -12,11 +12,13 @@ Episodes of revisions ≤ 3 carry exact poses (no truth/object_pose_*): they are
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
 from h2g_bench.geometry import geodesic_angle, transform_points
 from h2g_bench.synth.suites import GENERATOR_REVISION, suite_root

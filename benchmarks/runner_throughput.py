@@ -6,6 +6,9 @@ Prints a table; not a test. Usage:
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import tempfile
 import time
@@ -13,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
 from h2g_bench.runner import RunSpec, run
 from h2g_bench.synth.suites import ensure_suite

@@ -12,12 +12,14 @@ read). Episodes without ``object_tracks_depth`` (revisions ≤ 3) are reported f
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import time
 
 import numpy as np
 
-import h2g_bench  # noqa: F401
 from h2g_bench.data.io import Dataset
 from h2g_bench.geometry import geodesic_angle
 from h2g_bench.manipulation import manipulation_window

@@ -16,6 +16,9 @@ The smoke suite is the tests' (``$H2G_BENCH_TEST_CACHE``, default ``.cache/test-
 
 from __future__ import annotations
 
+import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels before NumPy loads)
+
+# isort: split
 import argparse
 import json
 import os
@@ -30,7 +33,6 @@ ROOT = Path(__file__).resolve().parent.parent
 os.environ.setdefault("H2G_BENCH_TEST_CACHE", str(ROOT / ".cache" / "test-cache"))
 os.environ.setdefault("H2G_BENCH_CACHE", os.environ["H2G_BENCH_TEST_CACHE"])
 
-import h2g_bench  # noqa: E402, F401  (selects the headless GL backend first)
 from h2g_bench.data.io import Dataset  # noqa: E402
 from h2g_bench.registry import available_methods, get_method_class, make_method  # noqa: E402
 from h2g_bench.synth.suites import ensure_suite  # noqa: E402
