@@ -126,6 +126,11 @@ def test_train_writes_a_checkpoint_with_provenance_and_loads_strictly(tiny_check
     m = make_method("cosmoh2g", tiny_checkpoint)
     assert m.checkpoint_hash() == prov["checkpoint_hash"]
     assert prov["split"] == "train" and prov["split_hash"] == smoke.split_hash("train")
+    from h2g_bench.numeric_platform import numeric_platform
+
+    assert prov["numeric_platform"] == numeric_platform()  # where the weights' bits were computed
+    if numeric_platform().startswith("x86_64-X86_V3-"):  # the reference platform (pinned on AVX-512 too)
+        assert prov["torch_cpu_capability"] == "AVX2"
     assert stale_warning(m, smoke) is None
 
 

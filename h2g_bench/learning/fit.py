@@ -17,8 +17,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from h2g_bench import __version__
 from h2g_bench.data.io import Dataset
+from h2g_bench.numeric_platform import numeric_platform
 from h2g_bench.vcs import code_commit
 
 
@@ -60,6 +63,8 @@ def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset
         "seed": cfg.seed, "suite": suite, "dataset": ds.name, "dataset_hash": ds.hash, "split": split,
         "split_hash": ds.split_hash(split),
         "episodes": len(episodes), "h2g_bench": __version__, "git_commit": code_commit(),
+        # where the weights' bits were computed (h2g_bench.numeric_platform; ATen's kernel family beside it)
+        "numeric_platform": numeric_platform(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     m = cls(cfg)
