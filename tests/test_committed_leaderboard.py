@@ -66,3 +66,12 @@ def test_a_staged_rebuild_installs_every_checkpoint_or_none(tmp_path, monkeypatc
     assert (old / "model.pt").read_bytes() == b"new" and not (old / "train_state").exists()
     # the 2-D-flow Im2Flow2Act exists only where the captures have depth (revision 4 on)
     assert tool.RGBD_TRAIN[0] not in tool.trained(3) and tool.RGBD_TRAIN[0] in tool.trained(4)
+
+
+def test_parallel_training_starts_the_longest_ready_job_first_and_a_dependent_after_its_dependency(capsys):
+    tool = _rebuild_tool()
+    jobs = [("stage1", ["train", "stage1"], None), ("short", ["train", "short"], None),
+            ("ablation", ["train", "ablation"], "stage1"), ("long", ["train", "long"], None)]
+    tool.train_all(jobs, 2, dry=True, expected={"stage1": 900, "short": 100, "ablation": 2000, "long": 1000})
+    started = [line.split()[-1] for line in capsys.readouterr().out.splitlines() if line.startswith("+ [")]
+    assert started == ["long", "stage1", "ablation", "short"]

@@ -25,8 +25,8 @@ submission's diffs are capped (256 MiB): committing the eleven checkpoints (~70 
 repository and then moving them counted them four times (staged, moved, and the old set removed) and
 the whole submission of sessions 18–19 was refused for its size. Commit checkpoints once, in place.
 
-``--train-jobs 2`` trains two checkpoints at once, each on one thread (an ablation that reuses
-CosmoH2G's Stage I waits for it): on 2 cores one training step takes 0.65 s on one thread against
+``--train-jobs 2`` trains two checkpoints at once, each on one thread, the longest first by what the
+committed checkpoints took (an ablation that reuses CosmoH2G's Stage I waits for it): on 2 cores one training step takes 0.65 s on one thread against
 0.42 s on two, so two one-thread trainings finish 1.2× sooner than the same two one after the other
 (measured on the Stage II network of the `cpu` preset). The weights differ from a two-thread training
 (a reduction split over other threads rounds otherwise); each checkpoint's provenance records its
@@ -116,14 +116,30 @@ def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -
             shutil.copytree(stage / out, out, ignore=shutil.ignore_patterns("train_state*"))
 
 
+def expected_seconds(out: str, method: str) -> float:
+    """How long training ``out`` took last time (its committed checkpoint's stages, a reused Stage I not
+    counted); for a checkpoint never trained, what ``method``'s shipped one took; else 0. Only an
+    ordering key: the next training may be on other data."""
+    def took(folder: str) -> float:
+        prov = Path(folder) / "provenance.json"
+        if not prov.exists():
+            return 0.0
+        stages = json.loads(prov.read_text()).get("train", {}).get("stages", {})
+        return float(sum(st.get("seconds", 0.0) for st in stages.values() if "from" not in st))
+
+    return took(out) or max((took(o) for m, o, _ in TRAIN if m == method), default=0.0)
+
+
 def train_all(jobs: list[tuple[str, list[str], str | None]], n_parallel: int, dry: bool,
-              cwd: Path | None = None) -> None:
+              cwd: Path | None = None, expected: dict[str, float] | None = None) -> None:
     """Run training commands ``(label, cmd, depends_on_label)``, ``n_parallel`` at a time, each with
-    ``cores // n_parallel`` threads; a job starts once the job it depends on has finished."""
+    ``cores // n_parallel`` threads; a job starts once the job it depends on has finished, the longest
+    of those ready first (``expected`` seconds per label), so that a short job fills the end, not a long one."""
     if n_parallel <= 1:
         for label, cmd, _ in jobs:
             sh(cmd, dry, f"train {label}", cwd)
         return
+    jobs = sorted(jobs, key=lambda j: -(expected or {}).get(j[0], 0.0))  # stable: ties keep their order
     threads = str(max(1, (os.cpu_count() or 2) // n_parallel))
     env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
     waiting, running = list(jobs), {}
@@ -208,7 +224,8 @@ def main() -> int:
                                           "--quiet", *extra, *sets], dep))
         if stage is not None:
             stage.mkdir(parents=True, exist_ok=True)
-        train_all(jobs, a.train_jobs, a.dry_run, stage)
+        expected = {Path(out).name: expected_seconds(out, m) for m, out, _x in trained(rev)}
+        train_all(jobs, a.train_jobs, a.dry_run, stage, expected)
     if "runs" in steps:
         for method, split, label, sets, *checkpoint in RUNS + (RGBD_RUNS if rev >= 4 else []):
             cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),
