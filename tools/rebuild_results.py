@@ -26,11 +26,11 @@ repository and then moving them counted them four times (staged, moved, and the 
 the whole submission of sessions 18–19 was refused for its size. Commit checkpoints once, in place.
 
 ``--train-jobs 2`` trains two checkpoints at once, each on one thread, the longest first by what the
-committed checkpoints took (an ablation that reuses CosmoH2G's Stage I waits for it): on 2 cores one training step takes 0.65 s on one thread against
-0.42 s on two, so two one-thread trainings finish 1.2× sooner than the same two one after the other
-(measured on the Stage II network of the `cpu` preset). The weights differ from a two-thread training
-(a reduction split over other threads rounds otherwise); each checkpoint's provenance records its
-``torch_threads``. The tool prints what each step took at the end.
+committed checkpoints took (an ablation that reuses CosmoH2G's Stage I waits for it): on 2 cores one
+training step takes 0.65 s on one thread against 0.42 s on two, so two one-thread trainings finish 1.2×
+sooner than the same two one after the other (measured on the Stage II network of the `cpu` preset).
+The weights differ from a two-thread training (a reduction split over other threads rounds otherwise);
+each checkpoint's provenance records its ``torch_threads``. The tool prints what each step took at the end.
 
 The commands are those of ``leaderboard/README.md``; keep the two lists equal.
 """
