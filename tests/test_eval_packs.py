@@ -281,3 +281,19 @@ def test_regenerating_a_suite_built_from_the_pack_generates_its_evaluation_units
             suites.build_dataset(root, "smoke", revision=4, progress=False, eval_from_pack=flag)
     # kept while the pack serves; with eval_from_pack=False only the units generated here remain to resume
     assert seen == [["test-000", "test-001", "test-002", "train-0000"], ["train-0000"]]
+
+
+def test_full_is_served_by_minis_pack_because_its_evaluation_cases_are_minis(tmp_path, monkeypatch):
+    """full and mini plan the same 40 evaluation objects with the same slots and seeds, so full needs no
+    pack of its own: its evaluation splits come from mini's, and only its training objects are generated."""
+    from h2g_bench.synth.suites import EVAL_SPLITS as SPLITS
+    from h2g_bench.synth.suites import SUITES, eval_dataset, plan_units
+
+    def evaluation(suite):
+        return [u for u in plan_units(SUITES[suite]) if all(s.split in SPLITS for s in u.slots)]
+
+    assert evaluation("full") == evaluation("mini") and len(evaluation("full")) == 40
+    assert pack_name("full", 0, 4) == pack_name("mini", 0, 4) == "mini-g4-seed0"
+    monkeypatch.setenv("H2G_BENCH_CACHE", str(tmp_path))  # full is not generated here
+    assert eval_dataset("full", 0, 4, "test") == committed_pack("mini-g4-seed0")
+    assert eval_dataset("full", 0, 4, "train") is None

@@ -10,8 +10,9 @@ Splits are by object, so no test object appears in training (the paper's protoco
 
 ``mini`` and ``full`` share the test objects and the three evaluation splits exactly (both derive
 them from the same seeds), so results on ``mini`` have the paper's sample sizes; ``mini`` only
-shrinks the training data. Every evaluation episode passed the oracle replay on the simulated
-robot (that is the definition of the splits); training episodes that fail it are kept but flagged.
+shrinks the training data, and ``full`` is served by ``mini``'s eval pack (``SHARED_EVALUATION``).
+Every evaluation episode passed the oracle replay on the simulated robot (that is the definition of
+the splits); training episodes that fail it are kept but flagged.
 The evaluation splits have fixed sizes: a case still empty after the standard budget of takes is
 recorded again on its object (``GeneratorConfig.eval_extra_attempts``) until one take passes.
 
@@ -572,9 +573,15 @@ def suite_root(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_R
     return cache_dir() / "datasets" / f"h2g-synth-{suite}-v{FORMAT_VERSION}-{revision_tag(revision)}-seed{seed}"
 
 
+# Suites whose evaluation splits are another suite's, case for case (the same test objects, slots and
+# seeds: SuiteSpec's evaluation fields are equal and plan_units derives them from the seed alone), so they
+# are served by its eval pack: `full` then generates only its 1,214 training and validation objects.
+SHARED_EVALUATION = {"full": "mini"}
+
+
 def pack_name(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_REVISION) -> str:
     """The folder name of the suite's committed eval pack (:mod:`h2g_bench.synth.eval_packs`)."""
-    return f"{suite}-{revision_tag(revision)}-seed{seed}"
+    return f"{SHARED_EVALUATION.get(suite, suite)}-{revision_tag(revision)}-seed{seed}"
 
 
 def eval_dataset(suite: str, seed: int, revision: int, split: str) -> Path | None:
