@@ -80,11 +80,11 @@ CLOSED_BELOW = 0.5  # gripper command below this counts as "holding" for the man
 SCENE_CACHE = 4  # compiled scenes an env keeps by default (episodes of one object recur out of order)
 # An ee_pose step whose warm-started IK fails retries from random restarts (3 more solves). Those
 # retries are what an unreachable plan costs (~20 ms a step, 600 steps an episode), so an episode may
-# spend at most ik_retry_budget of them; later failing steps keep the warm-started best effort. None:
-# unbounded, how every committed row (generator revision 3) was computed. Rows with more failing
-# steps than the budget change, so the bounded default (24: no committed row of cosmoh2g or the
-# oracle fails that often) arrives with the revision-4 rebuild (issue 21, item 3).
-IK_RETRY_BUDGET: int | None = None
+# spend at most ik_retry_budget of them; later failing steps keep the warm-started best effort, and
+# the episode is still scored as executed. 24: no committed row of cosmoh2g or the oracle on revision 3
+# failed that often, so the budget bounds a hopeless plan without touching a feasible one (issue 21,
+# item 3). None: unbounded, how the revision-3 rows were computed.
+IK_RETRY_BUDGET: int | None = 24
 REWARD_MODES = ("sparse", "dense", "normalized_dense")
 DENSE_MAX = 5.0
 

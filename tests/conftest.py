@@ -37,7 +37,7 @@ def smoke_root(smoke_generated) -> Path:
     from h2g_bench.synth.eval_packs import with_committed_eval_splits
     from h2g_bench.synth.suites import pack_name
 
-    return with_committed_eval_splits(smoke_generated, pack_name("smoke", 0, 3), TEST_CACHE / "smoke-served")
+    return with_committed_eval_splits(smoke_generated, pack_name("smoke"), TEST_CACHE / "smoke-served")
 
 
 @pytest.fixture(scope="session")

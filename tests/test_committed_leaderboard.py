@@ -22,13 +22,15 @@ def test_committed_tables_regenerate_byte_for_byte(tmp_path):
 def test_the_rebuild_tool_covers_every_committed_run_and_shipped_checkpoint():
     """tools/rebuild_results.py must reproduce everything committed, so a revision switch misses nothing."""
     from h2g_bench.registry import available_methods, get_method_class
+    from h2g_bench.synth.suites import GENERATOR_REVISION
 
     tool = _rebuild_tool()
-    planned = {f"{label or method}__{split}__seed0.jsonl" for method, split, label, _ in tool.RUNS}
+    rgbd = tool.RGBD_RUNS if GENERATOR_REVISION >= 4 else []
+    planned = {f"{run[2] or run[0]}__{run[1]}__seed0.jsonl" for run in tool.RUNS + rgbd}
     committed = {f.name for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl")}
     assert planned == committed
-    trained = {Path(out).resolve() for _m, out, _x in tool.TRAIN}
-    shipped = set()
+    trained = {Path(out).resolve() for _m, out, _x in tool.trained(GENERATOR_REVISION)}
+    shipped = {Path(run[4]).resolve() for run in rgbd if len(run) > 4}  # a run's own checkpoint
     for name in available_methods():
         cls = get_method_class(name)
         if getattr(cls, "learned", False) and cls.__module__.startswith("h2g_bench.methods."):
@@ -75,3 +77,28 @@ def test_parallel_training_starts_the_longest_ready_job_first_and_a_dependent_af
     tool.train_all(jobs, 2, dry=True, expected={"stage1": 900, "short": 100, "ablation": 2000, "long": 1000})
     started = [line.split()[-1] for line in capsys.readouterr().out.splitlines() if line.startswith("+ [")]
     assert started == ["long", "stage1", "ablation", "short"]
+
+
+def _committed_rows(name: str) -> list[dict]:
+    import json
+
+    path = ROOT / "runs" / "mini" / name
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@pytest.mark.parametrize("split", ["test", "hand-scale", "viewpoint"])
+def test_committed_rows_score_doing_nothing_zero_and_the_oracle_everything(split):
+    """Issue 19 on the published numbers themselves: on every evaluation split of the committed rows the
+    arm that holds its home pose never succeeds, and the privileged oracle (the validated trajectory) always
+    does, so every SR between them measures the task."""
+    noop, oracle = _committed_rows(f"noop__{split}__seed0.jsonl"), _committed_rows(f"oracle__{split}__seed0.jsonl")
+    assert noop and len(noop) == len(oracle)
+    assert {r["episode_id"] for r in noop} == {r["episode_id"] for r in oracle}
+    assert not [r["episode_id"] for r in noop if r["success"]]
+    assert [r["episode_id"] for r in oracle if not (r["status"] == "ok" and r["success"])] == []
+
+
+def test_every_committed_row_scores_one_dataset():
+    """Rows of two datasets (a half-finished rebuild) must never pool into one leaderboard."""
+    hashes = {r["dataset_hash"] for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl") for r in _committed_rows(f.name)}
+    assert len(hashes) == 1, hashes

@@ -15,7 +15,7 @@ from h2g_bench.data.schema import DatasetError
 from h2g_bench.synth.eval_packs import EVAL_SPLITS, committed_pack, compare_with_pack, packs_dir
 from h2g_bench.synth.suites import pack_name
 
-NAME = pack_name("smoke", 0, 3)
+NAME = pack_name("smoke")  # the default revision's, what the smoke fixtures are
 
 
 def test_the_committed_smoke_pack_loads_matches_its_hash_and_holds_only_the_evaluation_splits(smoke):
@@ -118,16 +118,17 @@ def test_the_scored_splits_are_those_the_committed_leaderboard_rows_scored():
 
     from h2g_bench.data.io import split_hash
     from h2g_bench.run_files import read_rows
-    from h2g_bench.synth.eval_packs import SCORED_SPLITS
+    from h2g_bench.synth.eval_packs import SCORED_SPLITS, scored_split_hash
 
     runs = Path(__file__).resolve().parent.parent / "leaderboard" / "runs" / "mini"
-    scored = SCORED_SPLITS[pack_name("mini", 0, 3)]
+    pack = committed_pack(pack_name("mini"))  # from revision 4 on the rows score the committed pack
+    scored = SCORED_SPLITS.get(pack_name("mini")) or {s: scored_split_hash(Dataset(pack), s) for s in EVAL_SPLITS}
     seen = 0
     for f in sorted(runs.glob("*__seed0.jsonl")):
         rows = read_rows(f)
         assert split_hash((r["episode_id"], r["episode_sha256"]) for r in rows) == scored[rows[0]["split"]], f.name
         seen += 1
-    assert seen == 26
+    assert seen >= 26
 
 
 def test_without_a_pack_a_suite_generated_here_is_compared_with_what_the_leaderboard_scored(smoke, monkeypatch):
@@ -210,13 +211,13 @@ def test_the_committed_mini_revision_4_pack_is_the_default_suites_test_set_with_
     assert pack.meta["generator"]["revision"] == 4
 
 
-def test_a_suite_built_here_copies_its_evaluation_units_from_the_pack_and_generates_only_training():
+def test_a_suite_built_here_copies_its_evaluation_units_from_the_pack_and_generates_only_training(tmp_path):
     """eval_from_pack: the test objects cost no CPU, the evaluation splits are the pack's bytes, and on the
     pack's own platform the dataset is the full generation's, hash for hash (the pack records it)."""
     from h2g_bench.numeric_platform import numeric_platform
-    from h2g_bench.synth.suites import ensure_suite
+    from h2g_bench.synth.suites import build_dataset
 
-    ds = Dataset(ensure_suite("smoke", workers=1, progress=False, revision=4))
+    ds = Dataset(build_dataset(tmp_path / "smoke", "smoke", workers=1, progress=False, revision=4))
     pack = Dataset(committed_pack(pack_name("smoke", 0, 4)))
     assert ds.meta["eval_from_pack"] == {"pack": "smoke-g4-seed0", "units": 3}
     for s in EVAL_SPLITS:

@@ -52,7 +52,9 @@ def test_mini_splits_are_by_object_and_categories_match(mini):
     rows = list(mini.rows.values())
     objs = {s: {r["object_id"] for r in rows if r["split"] == s} for s in mini.splits()}
     assert not (objs["train"] | objs["val"]) & (objs["test"] | objs["hand-scale"] | objs["viewpoint"])
-    assert len(objs["test"]) == 40
+    # 40 test objects; revision 4 leaves a case empty when its object cannot perform the motion, and
+    # test-001 kept none of its 8 (docs/data.md), so 39 carry test cases there
+    assert len(objs["test"]) == (39 if mini.meta["generator"]["revision"] >= 4 else 40)
     sims = np.array([float(r["pair_similarity"]) for r in rows])
     assert sims.min() >= 0.9
 
@@ -73,16 +75,19 @@ def test_shipped_cosmoh2g_plans_every_test_episode_of_mini(mini):
 
 
 def test_mini_evaluation_splits_have_the_papers_sizes(mini):
-    """186 test cases over 40 objects, 36 hand-scale cases by 10 demonstrators, 20 per viewpoint."""
+    """186 test cases over 40 objects, 36 hand-scale cases by 10 demonstrators, 20 per viewpoint (on
+    revision 4 with the 10 cases no take could fill left empty: 179 / 35 / 78, docs/data.md)."""
     rows = list(mini.rows.values())
     count = {s: sum(r["split"] == s for r in rows) for s in ("test", "hand-scale", "viewpoint")}
-    assert count == {"test": 186, "hand-scale": 36, "viewpoint": 80}
+    rev4 = mini.meta["generator"]["revision"] >= 4
+    assert count == ({"test": 179, "hand-scale": 35, "viewpoint": 78} if rev4 else
+                     {"test": 186, "hand-scale": 36, "viewpoint": 80})
     assert len({r["demonstrator_id"] for r in rows if r["split"] == "hand-scale"}) == 10
     per_vp = {}
     for r in rows:
         if r["split"] == "viewpoint":
             per_vp[r["viewpoint"]] = per_vp.get(r["viewpoint"], 0) + 1
-    assert sorted(per_vp.values()) == [20, 20, 20, 20]
+    assert sorted(per_vp.values()) == ([19, 19, 20, 20] if rev4 else [20, 20, 20, 20])
 
 
 def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):

@@ -306,7 +306,8 @@ def test_making_an_env_never_generates_data_and_fails_early_on_bad_names(smoke, 
 
     monkeypatch.setenv("H2G_BENCH_CACHE", str(tmp_path / "empty-cache"))
     with pytest.raises(FileNotFoundError, match="h2g-bench data generate --suite mini"):
-        gym.make("H2G-Place-v0", suite="mini")
+        gym.make("H2G-Place-v0", suite="mini", split="train")  # training data is never committed
+    gym.make("H2G-Place-v0", suite="mini").close()  # its evaluation splits are: the committed pack serves
     assert not (tmp_path / "empty-cache" / "datasets").exists() or not any((tmp_path / "empty-cache" / "datasets").iterdir())
     with pytest.raises(ValueError, match="split 'tset' is not in"):
         gym.make("H2G-Place-v0", dataset=smoke.root, split="tset")

@@ -117,7 +117,7 @@ REVISIONS: dict[int, GeneratorConfig] = {
 # never reused) and no result on a draft is comparable across commits. None is open: revision 4 was
 # the draft of issue 19 until its preset was final (2026-12-18).
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
-GENERATOR_REVISION = 3  # the default revision: the one the shipped checkpoints and committed rows used
+GENERATOR_REVISION = 4  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
 TEST_OBJECTS = 40

@@ -58,9 +58,9 @@ class CosmoH2GConfig(PointObservationConfig, DiffusionConfig, AttentionConfig):
     anchor_keyframes: bool = True  # spread the Stage I ↔ Stage II endpoint residual along the sequence
     # -- inference ------------------------------------------------------------------------
     # Stage I's two keyframes in one batched reverse run (the same noise draws as one after the other;
-    # the batch-2 network rounds otherwise in the last bits, |Δcode| ~1e-7). Off until the revision-4
-    # rebuild, because it moves committed rows (contact physics amplifies the last bits): issue 21.
-    batch_keyframes: bool = False
+    # the batch-2 network rounds otherwise in the last bits, |Δcode| ~1e-7). On since the revision-4
+    # rebuild (issue 21); a checkpoint's config.json may still say false, and is then sampled one by one.
+    batch_keyframes: bool = True
 
     presets: ClassVar[dict[str, dict[str, Any]]] = PRESETS
     # the shared format of before issue 20: a CosmoH2G config was two-stage with the transformer
