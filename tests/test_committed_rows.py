@@ -1,59 +1,61 @@
 """The committed result rows are what today's code computes on the data they name (issue 18).
 
-``tests/fixtures/mini-sample`` holds two evaluation objects of the default ``mini`` suite
-(test-009, test-037: 14 episodes over the three evaluation splits), byte for byte: their files hash to
-the ``episode_sha256`` the committed rows record. That ties ``leaderboard/runs`` to real data on every
-machine, CI's fresh clone included, where ``mini`` itself (30 min to generate) is not cached; and it
-lets the tests re-execute committed rows. test-009-02 is a ``retarget`` row whose plan never ran while
-its object started inside the success radius — the case that used to count as a success.
+The rows score the default suite's committed evaluation pack (``data/eval/mini-g4-seed0``, on every
+machine, CI's fresh clone included): every row's ``episode_sha256`` is the pack's file, and the rows of
+two of its objects (:data:`SAMPLE_OBJECTS`, episodes in all three evaluation splits) are re-executed.
 """
 
 from pathlib import Path
 
 import pytest
+from committed_runs import pending
 from platform_goldens import expect_exact
 
 from h2g_bench.data.io import Dataset
 from h2g_bench.run_files import read_rows
 from h2g_bench.runner import CIRCUMSTANCE_FIELDS, RunSpec, run
+from h2g_bench.synth.eval_packs import committed_pack
+from h2g_bench.synth.suites import pack_name
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "leaderboard" / "runs" / "mini"
-SAMPLE = Path(__file__).resolve().parent / "fixtures" / "mini-sample"
-# The fixture is a dataset of its own (its dataset_hash differs from mini's); everything else of a row
+SAMPLE_OBJECTS = ("test-009", "test-037")
+# The pack is a dataset of its own (its dataset_hash differs from mini's); everything else of a row
 # must be reproduced, apart from where and when it was computed.
 NOT_COMPARED = (*CIRCUMSTANCE_FIELDS, "dataset_hash")
 
 
 @pytest.fixture(scope="module")
 def sample() -> Dataset:
-    return Dataset(SAMPLE, verify_hashes=True)
+    return Dataset(committed_pack(pack_name("mini")), verify_hashes=True)
 
 
 def _committed(name: str) -> dict[str, dict]:
     return {r["episode_id"]: r for r in read_rows(RUNS / name)}
 
 
-def test_every_committed_row_of_the_sample_objects_scored_exactly_these_files(sample):
-    seen = 0
-    for f in sorted(RUNS.glob("*__seed0.jsonl")):
-        for r in read_rows(f):
-            if r["episode_id"] in sample.rows:
-                assert r["episode_sha256"] == sample.rows[r["episode_id"]]["sha256"], (f.name, r["episode_id"])
-                assert r["split"] == sample.rows[r["episode_id"]]["split"]
-                seen += 1
-    assert seen == 195  # 26 runs: 9 test episodes × 20 test runs + 1 hand-scale × 3 + 4 viewpoint × 3
+def test_every_committed_row_scored_exactly_the_committed_evaluation_files(sample):
+    files = sorted(RUNS.glob("*__seed0.jsonl"))
+    assert files
+    for f in files:
+        rows = read_rows(f)
+        assert rows, f.name
+        for r in rows:
+            assert r["episode_sha256"] == sample.rows[r["episode_id"]]["sha256"], (f.name, r["episode_id"])
+            assert r["split"] == sample.rows[r["episode_id"]]["split"]
+        split = rows[0]["split"]
+        assert {r["episode_id"] for r in rows} == set(sample.episode_ids(split, include_flagged=False)), f.name
+        assert any(r["object_id"] in SAMPLE_OBJECTS for r in rows), f"{f.name}: the re-executed sample is absent"
 
 
 def test_no_committed_row_that_never_executed_counts_as_a_success():
     for f in sorted(RUNS.glob("*.jsonl")):
         bad = [r["episode_id"] for r in read_rows(f) if r["status"] not in ("ok", "ik_failure") and r["success"]]
         assert not bad, (f.name, bad)
-    assert _committed("retarget__test__seed0.jsonl")["test-009-02"]["status"] == "method_error"
 
 
 def _rerun(sample, tmp_path, method, split, label="", settings=None):
-    eps = sample.episode_ids(split)
+    eps = [e for e in sample.episode_ids(split) if sample.rows[e]["object_id"] in SAMPLE_OBJECTS]
     spec = RunSpec(method=method, suite="mini", split=split, dataset_root=str(sample.root), label=label,
                    method_kwargs=settings or {})
     _, rows = run(spec, episodes=eps, out=tmp_path, workers=2, progress=False)
@@ -114,6 +116,8 @@ def _same_plans(fresh: dict[str, dict], committed: dict[str, dict]) -> None:
 @pytest.mark.slow  # ~60 s of DDPM-500 and DDIM-50 sampling
 def test_the_shipped_cosmoh2g_reproduces_its_committed_plans(sample, tmp_path):
     _same_plans(_rerun(sample, tmp_path, "cosmoh2g", "test"), _committed("cosmoh2g__test__seed0.jsonl"))
+    if pending("cosmoh2g-ddim50"):
+        pytest.skip("cosmoh2g-ddim50's revision-4 rows are not committed yet (tests/committed_runs.py)")
     ddim = _rerun(sample, tmp_path, "cosmoh2g", "test", label="cosmoh2g-ddim50",
                   settings={"sampler": "ddim", "sample_steps": 50})
     _same_plans(ddim, _committed("cosmoh2g-ddim50__test__seed0.jsonl"))

@@ -37,16 +37,20 @@ def _convert_tool():
 def test_a_legacy_config_converts_to_the_shipped_one_and_loads_strictly(name, tmp_path):
     cls = get_method_class(name)
     legacy = json.loads((LEGACY / f"{name}.json").read_text())
-    shipped = json.loads((cls.shipped_checkpoint() / "config.json").read_text())
+    # the legacy format predates Im2Flow2Act's 3-D flow (revision 4): it describes the 2-D-flow model
+    folder = cls.shipped_checkpoint()
+    if name == "im2flow2act":
+        folder = folder.with_name("im2flow2act-2d-cpu-mini")
+    shipped = json.loads((folder / "config.json").read_text())
     assert set(legacy["config"]) <= LEGACY_FIELDS and legacy["method"] == shipped["method"] == name
     # the shipped file was converted by tools/convert_checkpoint_configs.py: the conversion is that file
     assert cls.config_class.from_legacy(legacy["config"]).to_json() == shipped["config"]
     assert cls.config_class.from_legacy(shipped["config"]).to_json() == shipped["config"]  # a current one as it is
     # a user's own old checkpoint folder loads as it is, with the weights' hash unchanged
     old = tmp_path / "old"
-    shutil.copytree(cls.shipped_checkpoint(), old)
+    shutil.copytree(folder, old)
     (old / "config.json").write_text(json.dumps(legacy))
-    assert cls.load(old).checkpoint_hash() == cls.from_defaults().checkpoint_hash()
+    assert cls.load(old).checkpoint_hash() == cls.load(folder).checkpoint_hash()
     convert = _convert_tool().main
     assert convert(["--check", str(old)]) == 1
     assert convert([str(old)]) == 0 and convert(["--check", str(old)]) == 0
@@ -183,8 +187,10 @@ def test_im2flow2act_3d_flow_reads_the_depth_readings_and_needs_an_rgbd_capture(
 
     m = Im2Flow2Act(Im2Flow2Act.make_config("tiny", flow="3d", steps=2))
     eid = smoke.episode_ids("test")[0]
+    mono = smoke.demo(eid)
+    del mono.arrays["object_tracks_depth"]  # a capture without depth, as revisions <= 3 have
     with pytest.raises(ValueError, match="RGB-D"):
-        m.plan(smoke.demo(eid), rng=np.random.default_rng(0))
+        m.plan(mono, rng=np.random.default_rng(0))
     demo = _with_depth(smoke.demo(eid), smoke.load(eid))
 
     def cond(d):

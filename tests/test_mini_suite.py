@@ -1,7 +1,7 @@
 """Checks on the default `mini` suite itself. Generating it takes ~36 min on 2 cores, so these run
 only where it already exists (the user cache, or $H2G_BENCH_MINI_DATASET); elsewhere they skip.
 What must hold on every machine — committed rows tied to real `mini` files and re-executed — is in
-tests/test_committed_rows.py, on two `mini` objects committed byte for byte (tests/fixtures/mini-sample)."""
+tests/test_committed_rows.py, on two objects of the committed evaluation pack (data/eval/mini-g4-seed0)."""
 
 import os
 from pathlib import Path
