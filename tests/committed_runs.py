@@ -15,7 +15,7 @@ NOT_YET_REBUILT: frozenset[str] = frozenset({
     # the samplers beside the paper's (the same checkpoints)
     "cosmoh2g-ddim50__test", "cosmoh2g-ddim10__test", "im2flow2act-ddpm50__test",
     # what depth gave the track-based baselines (issue 19 item 4)
-    "mimicfunc-mono__test", "3dflowaction-mono__test", "im2flow2act-2d__test",
+    "3dflowaction-mono__test",
 })
 
 

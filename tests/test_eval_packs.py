@@ -128,7 +128,7 @@ def test_the_scored_splits_are_those_the_committed_leaderboard_rows_scored():
         rows = read_rows(f)
         assert split_hash((r["episode_id"], r["episode_sha256"]) for r in rows) == scored[rows[0]["split"]], f.name
         seen += 1
-    assert seen >= 26
+    assert seen  # every committed run (their list: test_committed_leaderboard)
 
 
 def test_without_a_pack_a_suite_generated_here_is_compared_with_what_the_leaderboard_scored(smoke, monkeypatch):
