@@ -26,12 +26,11 @@ def test_the_rebuild_tool_covers_every_committed_run_and_shipped_checkpoint():
     from h2g_bench.synth.suites import GENERATOR_REVISION
 
     tool = _rebuild_tool()
-    rgbd = tool.RGBD_RUNS if GENERATOR_REVISION >= 4 else []
-    planned = {f"{run[2] or run[0]}__{run[1]}" for run in tool.RUNS + rgbd}
+    planned = {f"{run[2] or run[0]}__{run[1]}" for run in tool.runs(GENERATOR_REVISION)}
     committed = {f.name.removesuffix("__seed0.jsonl") for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl")}
     assert committed <= planned and planned - committed == NOT_YET_REBUILT
     trained = {Path(out).resolve() for _m, out, _x in tool.trained(GENERATOR_REVISION)}
-    shipped = {Path(run[4]).resolve() for run in rgbd if len(run) > 4}  # a run's own checkpoint
+    shipped = {Path(run[4]).resolve() for run in tool.runs(GENERATOR_REVISION) if len(run) > 4}  # a run's own checkpoint
     for name in available_methods():
         cls = get_method_class(name)
         if getattr(cls, "learned", False) and cls.__module__.startswith("h2g_bench.methods."):
@@ -81,10 +80,9 @@ def test_parallel_training_starts_the_longest_ready_job_first_and_a_dependent_af
 
 
 def _committed_rows(name: str) -> list[dict]:
-    import json
+    from h2g_bench.run_files import read_rows
 
-    path = ROOT / "runs" / "mini" / name
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return read_rows(ROOT / "runs" / "mini" / name)
 
 
 @pytest.mark.parametrize("split", ["test", "hand-scale", "viewpoint"])

@@ -103,6 +103,11 @@ def trained(rev: int) -> list[tuple[str, str, list[str]]]:
     return TRAIN + (RGBD_TRAIN if rev >= 4 else [])
 
 
+def runs(rev: int) -> list[tuple]:
+    """The runs a rebuild on revision ``rev`` executes (the depth comparison needs RGB-D captures)."""
+    return RUNS + (RGBD_RUNS if rev >= 4 else [])
+
+
 def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -> None:
     """Copy every staged checkpoint folder (``entries`` under ``stage``) over the repository's."""
     for method, out, _ in entries:
@@ -227,7 +232,7 @@ def main() -> int:
         expected = {Path(out).name: expected_seconds(out, m) for m, out, _x in trained(rev)}
         train_all(jobs, a.train_jobs, a.dry_run, stage, expected)
     if "runs" in steps:
-        for method, split, label, sets, *checkpoint in RUNS + (RGBD_RUNS if rev >= 4 else []):
+        for method, split, label, sets, *checkpoint in runs(rev):
             cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),
                    "--out", str(RUNS_DIR), "--resume", "--quiet", *(["--checkpoint", *checkpoint] if checkpoint else [])]
             for s in sets:
