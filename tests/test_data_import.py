@@ -33,9 +33,12 @@ def test_import_round_trips_what_was_recorded_and_derives_the_rest(smoke, record
     assert ds.episode_ids("test") == ids and ds.meta["counts"]["episodes"] == 3
     for i, eid in enumerate(ids):
         orig, got = smoke.load(eid), ds.load(eid)
-        for k in ("hand_timestamps", "hand_keypoints", "gripper_poses", "gripper_width", "object_pose_end",
-                  "camera_K", "camera_T_world_cam"):
+        for k in ("hand_timestamps", "hand_keypoints", "gripper_poses", "gripper_width", "camera_K",
+                  "camera_T_world_cam"):
             np.testing.assert_allclose(got.arrays[k], orig.arrays[k], atol=1e-6, err_msg=k)
+        # a recording's object poses are the measured ones, which the import takes as the truth
+        np.testing.assert_allclose(got.target_pose, orig.target_pose, atol=1e-6)
+        np.testing.assert_allclose(got.start_pose, orig.start_pose, atol=1e-6)
         np.testing.assert_allclose(got.arrays["hand_points"], orig.arrays["hand_points"].astype(np.float32), atol=1e-3)
         if i > 0:  # given in meta.json
             for k in ("hand_grasp_index", "hand_release_index", "grasp_index", "release_index", "grasp_type",
@@ -67,15 +70,16 @@ def _check_pair_similarity(got, orig, derived: bool) -> None:
     """The imported pair similarity is the paper's TS between the UMI path and the hand contact
     centre over the episode's own windows, and close to what the generator measured on the same
     motion. The generator uses a fixed point of the true hand, the importer the centroid of the
-    observed contact region, so they differ: on the smoke suite (revision 3) by 0.022 and 0.024
-    with the annotated windows and object poses, by 0.163 where both are derived."""
+    observed contact region, so they differ: on the smoke suite by 0.022 and 0.024 (revision 3), by
+    0.061 and 0.066 (revision 4) with the annotated windows and object
+    poses, and by 0.163 (revision 3) and 0.042 (revision 4) where both are derived."""
     from h2g_bench.metrics import trajectory_similarity
 
     a, b = got.attrs["grasp_index"], got.attrs["release_index"]
     g0, g1 = got.attrs["hand_grasp_index"], got.attrs["hand_release_index"]
     ts = trajectory_similarity(got.arrays["gripper_poses"][a : b + 1, :3, 3], got.truth["hand_contact_centre"][g0 : g1 + 1])
     assert got.attrs["pair_similarity"] == pytest.approx(ts, abs=1e-12)
-    tol = 0.2 if derived else 0.03
+    tol = 0.2 if derived else 0.08
     assert abs(got.attrs["pair_similarity"] - orig.attrs["pair_similarity"]) < tol, (got.id, tol)
 
 

@@ -21,18 +21,18 @@ def test_the_umi_frame_follows_the_hand_grasp_to_grasp_and_release_to_release():
 
 def test_the_figure_animates_hand_object_and_gripper_and_shows_tracked_beside_true_poses(smoke):
     ep = smoke.load(EPISODE)
+    assert "object_pose_end" in ep.truth  # revision 4 stores a tracker's report beside the truth
     fig = episode_figure(ep)
     names = [t.name for t in fig.data]
     assert names[:3] == ["hand (observed)", "object (true pose)", "UMI gripper"]
-    assert "start (as tracked)" not in names  # revision 3 stores exact poses only
+    assert {"start (as tracked)", "target (as tracked)", "target (true)"} <= set(names)
     assert 2 <= len(fig.frames) <= MAX_FRAMES
     last = fig.frames[-1].data[0]
     np.testing.assert_allclose(np.c_[last.x, last.y, last.z], np.asarray(ep.arrays["hand_points"], float)[-1])
-    ep.truth["object_pose_start"], ep.truth["object_pose_end"] = ep.start_pose.copy(), ep.target_pose.copy()
-    ep.arrays["object_pose_end"] = ep.arrays["object_pose_end"].copy()
-    ep.arrays["object_pose_end"][:3, 3] += 0.01  # as revision 4 stores them: a tracker's report beside the truth
-    names = [t.name for t in episode_figure(ep).data]
-    assert {"start (as tracked)", "target (as tracked)", "target (true)"} <= set(names)
+    # revisions <= 3 stored exact poses only: nothing "as tracked" to show
+    for k in ("object_pose_start", "object_pose_end"):
+        ep.arrays[k] = ep.truth.pop(k)
+    assert "start (as tracked)" not in [t.name for t in episode_figure(ep).data]
 
 
 def test_the_cli_writes_the_viewer_and_says_where_without_a_display(smoke_root, tmp_path, monkeypatch, capsys):

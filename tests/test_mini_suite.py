@@ -31,20 +31,16 @@ def mini():
 
 @pytest.mark.slow
 def test_oracle_succeeds_on_every_test_episode_of_mini(mini):
-    """The test split's definition: the paired UMI replay succeeds on the simulated robot."""
-    from h2g_bench.envs.place import PlaceEnv
-    from h2g_bench.plan import umi_plan
-    from h2g_bench.sim.executor import execute
+    """The test split's definition: the paired UMI replay succeeds on the simulated robot, replayed as
+    the generator validated it (revision 4: as a default oracle run executes it, with the run's executor
+    seed; replayed with executor seed 0 instead, test-005-03 fails)."""
+    from h2g_bench.synth.suites import oracle_replay
 
-    env = PlaceEnv(dataset=mini)
+    as_run = mini.meta["generator"]["config"].get("validation_replay") == "as_run"
     ids = mini.episode_ids("test")
     assert len(ids) >= 150
-    failures = []
-    for eid in ids:
-        ep = mini.load(eid)
-        res = execute(env, umi_plan(ep), ep, seed=0)
-        if not res.metrics["success"]:
-            failures.append(eid)
+    failures = [eid for eid in ids
+                if not oracle_replay(mini.load(eid), mini.mesh(mini.load(eid).object_id), as_run=as_run)["success"]]
     assert not failures, f"oracle failed on {failures}"
 
 

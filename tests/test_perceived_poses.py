@@ -43,14 +43,14 @@ def test_tracker_errors_follow_the_noise_model():
 
 
 def _tracked_copy(smoke: Dataset, root, shift: np.ndarray) -> Dataset:
-    """``smoke`` with EPISODE rewritten as revision 4 stores it: the Demo's poses moved by ``shift``
-    (a tracker's error), the exact ones under truth/*."""
+    """``smoke`` with EPISODE's tracked poses replaced by the exact ones (under truth/*, as revision 4
+    stores them) moved by ``shift``: a tracker's error the test knows."""
     shutil.copytree(smoke.root, root)
     ds = Dataset(root)
     ep = ds.load(EPISODE)
     for k in ("object_pose_start", "object_pose_end"):
-        ep.truth[k] = ep.arrays[k].copy()
-        ep.arrays[k] = ep.arrays[k].copy()
+        ep.truth[k] = ep.truth.get(k, ep.arrays[k]).copy()
+        ep.arrays[k] = ep.truth[k].copy()
         ep.arrays[k][:3, 3] += shift
     rows = list(ds.rows.values())
     next(r for r in rows if r["episode_id"] == EPISODE)["sha256"] = save_episode(ep, ds.episode_path(EPISODE))
@@ -103,7 +103,7 @@ def test_every_method_plans_from_a_demo_without_truth(smoke, name):
 
 
 @pytest.mark.slow
-def test_draft_revision_4_demos_carry_tracked_poses_and_its_truth_the_exact_ones():
+def test_revision_4_demos_carry_tracked_poses_and_its_truth_the_exact_ones():
     """Every revision-4 episode stores both; no Demo pose equals the true one, and the errors are a
     tracker's (millimetres and a few degrees, not centimetres)."""
     from h2g_bench.synth.suites import ensure_suite

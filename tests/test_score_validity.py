@@ -51,8 +51,10 @@ def _rewrite_episode(root: Path, episode_id: str, edit) -> None:
                                             ("faulty_methods:CallsSysExit", "method_error")])
 def test_a_method_that_fails_scores_zero_even_where_the_object_starts_on_its_target(smoke_copy, tmp_path,
                                                                                     method, status):
-    def target_at_start(ep):
+    def target_at_start(ep):  # the true target (revision 4's truth/, the Demo's pose before) and the tracked one
         ep.arrays["object_pose_end"] = ep.arrays["object_pose_start"].copy()
+        if "object_pose_end" in ep.truth:
+            ep.truth["object_pose_end"] = ep.start_pose.copy()
 
     _rewrite_episode(smoke_copy, "test-000-00", target_at_start)
     ds = Dataset(smoke_copy)
@@ -71,7 +73,7 @@ def _start_to_target(ds, eid):
 
 def test_noop_never_touches_the_object_and_passes_exactly_the_targets_inside_the_radius(smoke, tmp_path):
     """The floor row: ``noop``'s successes are the episodes whose target already lies within the success
-    radius of the start (revision 3 has such targets: issue 19), and nothing else."""
+    radius of the start (revision 3 had such targets: issue 19; revision 4 has none), and nothing else."""
     from h2g_bench.registry import get_method_class, is_privileged
 
     cls = get_method_class("noop")
@@ -86,7 +88,7 @@ def test_noop_never_touches_the_object_and_passes_exactly_the_targets_inside_the
 
 
 @pytest.mark.slow
-def test_on_draft_revision_4_no_evaluation_target_is_near_its_start_and_noop_scores_zero(tmp_path):
+def test_on_revision_4_no_evaluation_target_is_near_its_start_and_noop_scores_zero(tmp_path):
     """Revision 4's tasks need the task: every evaluation target at least twice the success radius from
     the start, and an arm that never moves fails every case of the three evaluation splits."""
     from h2g_bench.synth.suites import EVAL_SPLITS, ensure_suite

@@ -17,12 +17,19 @@ from h2g_bench.sim.scene_constants import TABLE_TOP_Z
 
 
 def _with_perfect_tracks(ep, poses, frames):
-    """The episode's arrays with tracks = exact projections of the tracked points under ``poses``."""
+    """The episode's arrays with tracks (and, where the revision records them, depth readings) = exact
+    projections of the tracked points under ``poses``."""
     X = ep.object_points[ep.object_track_ids]
     tr = np.array(ep.arrays["object_tracks_2d"], dtype=float)
+    depth = ep.arrays.get("object_tracks_depth")
+    depth = None if depth is None else np.array(depth, dtype=float)
     for f, T in zip(frames, poses):
-        tr[f], _ = project(transform_points(T, X), ep.camera_K, ep.camera_T_world_cam)
+        tr[f], z = project(transform_points(T, X), ep.camera_K, ep.camera_T_world_cam)
+        if depth is not None:
+            depth[f] = z
     ep.arrays["object_tracks_2d"] = tr
+    if depth is not None:
+        ep.arrays["object_tracks_depth"] = depth
     ep.arrays["track_visibility"] = np.ones_like(ep.arrays["track_visibility"])
     return ep
 

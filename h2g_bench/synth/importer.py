@@ -427,7 +427,10 @@ def write_recording(ep: Episode, mesh_path: str | Path, root: str | Path, split:
     a = ep.arrays
     np.savez(d / "hand.npz", timestamps=a["hand_timestamps"], vertices=a["hand_points"].astype(np.float32),
              keypoints=a["hand_keypoints"], valid=a["hand_valid"])
-    obj = {"pose_start": a["object_pose_start"], "pose_end": a["object_pose_end"]}
+    # the true poses, not a revision-4 Demo's tracked ones: object.npz is what the recorder measured, which
+    # the importer (and the simulator after it) takes as where the object was, and its optional ``poses``
+    # are truth/object_poses, so a tracked start beside them would not even agree with their first frame
+    obj = {"pose_start": ep.start_pose, "pose_end": ep.target_pose}
     if with_object_poses:
         obj["poses"] = ep.truth["object_poses"]
     np.savez(d / "object.npz", **obj)
