@@ -2,10 +2,11 @@
 the cost of ``reset()`` with and without scene reuse (issue 21).
 
 Prints tables; not a test. Usage: python benchmarks/env_throughput.py [--steps 400] [--dataset DIR]
-Both step loops run on one episode's scene, in one process, one after the other, so the ratio is
-meaningful even though absolute timings vary ±20–30 % on these machines. ``--repeats N`` repeats the
-whole measurement and reports every run (report the spread, not one figure). ``--obs-modes`` adds
-steps/s per observation mode (state, rgbd 128² and 256², pointcloud) beside bare physics.
+Both step loops run on one episode's scene, in one process, one after the other (the env's first
+step, which pays once-per-process costs, timed apart), so the ratio is meaningful even though
+absolute timings vary ±20–30 % on these machines. ``--repeats N`` repeats the whole measurement
+and reports every run (report the spread, not one figure). ``--obs-modes`` adds steps/s per
+observation mode (state, rgbd 128² and 256², pointcloud) beside bare physics.
 ``--executor N`` adds the oracle's plans of the first N test episodes through the executor (approach,
 grasp, holds, place, settle: a real plan's steps, with the held poses the moving circle lacks).
 """
@@ -146,6 +147,11 @@ def step_table(args) -> None:
         else:
             q = np.concatenate([obs["left_qpos"], [1.0], obs["right_qpos"], [1.0]])
             actions = [q + 0.05 * np.sin(i / 20) * np.r_[np.ones(6), 0, np.ones(6), 0] for i in range(args.steps)]
+        # the first step pays once-per-process costs (the arm's IK model, gymnasium's passive checker),
+        # about 0.2 s: timed apart, so that the ratio is the per-step cost every later step pays
+        t = time.perf_counter()
+        env.step(actions[0])
+        t_first = time.perf_counter() - t
         t = time.perf_counter()
         for a in actions:
             env.step(a)
@@ -160,11 +166,12 @@ def step_table(args) -> None:
             mujoco.mj_step(m, d, nstep=sim.n_substeps)
         t_bare = time.perf_counter() - t
         rows.append((mode, args.steps, sim.n_substeps, t_env / args.steps * 1e3, t_bare / args.steps * 1e3,
-                     t_env / t_bare))
+                     t_env / t_bare, t_first * 1e3))
         env.close()
-    print(f"{'control mode':12s} {'steps':>6s} {'substeps':>8s} {'env ms/step':>12s} {'mj_step ms':>11s} {'ratio':>6s}")
+    print(f"{'control mode':12s} {'steps':>6s} {'substeps':>8s} {'env ms/step':>12s} {'mj_step ms':>11s} {'ratio':>6s}"
+          f" {'first step ms':>14s}")
     for r in rows:
-        print(f"{r[0]:12s} {r[1]:6d} {r[2]:8d} {r[3]:12.3f} {r[4]:11.3f} {r[5]:6.2f}")
+        print(f"{r[0]:12s} {r[1]:6d} {r[2]:8d} {r[3]:12.3f} {r[4]:11.3f} {r[5]:6.2f} {r[6]:14.1f}")
 
 
 if __name__ == "__main__":
