@@ -148,7 +148,7 @@ def step_table(args) -> None:
             q = np.concatenate([obs["left_qpos"], [1.0], obs["right_qpos"], [1.0]])
             actions = [q + 0.05 * np.sin(i / 20) * np.r_[np.ones(6), 0, np.ones(6), 0] for i in range(args.steps)]
         # the first step pays once-per-process costs (the arm's IK model, gymnasium's passive checker),
-        # about 0.2 s: timed apart, so that the ratio is the per-step cost every later step pays
+        # 40-50 ms here: timed apart, so that the ratio is the per-step cost every later step pays
         t = time.perf_counter()
         env.step(actions[0])
         t_first = time.perf_counter() - t

@@ -39,8 +39,11 @@ def test_oracle_succeeds_on_every_test_episode_of_mini(mini):
     as_run = mini.meta["generator"]["config"].get("validation_replay") == "as_run"
     ids = mini.episode_ids("test")
     assert len(ids) >= 150
-    failures = [eid for eid in ids
-                if not oracle_replay(mini.load(eid), mini.mesh(mini.load(eid).object_id), as_run=as_run)["success"]]
+    failures = []
+    for eid in ids:
+        ep = mini.load(eid)
+        if not oracle_replay(ep, mini.mesh(ep.object_id), as_run=as_run)["success"]:
+            failures.append(eid)
     assert not failures, f"oracle failed on {failures}"
 
 
