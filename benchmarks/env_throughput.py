@@ -122,6 +122,9 @@ def reset_table(args) -> None:
         print(f"{cache:11d} {len(eps):8d} {np.median(first):19.1f} {np.median(other) if other else float('nan'):10.1f}")
 
 
+BLOCK = 50  # env steps per interleaved block (step_table)
+
+
 def step_table(args) -> None:
     import gymnasium as gym
     import mujoco
@@ -152,26 +155,39 @@ def step_table(args) -> None:
         t = time.perf_counter()
         env.step(actions[0])
         t_first = time.perf_counter() - t
-        t = time.perf_counter()
-        for a in actions:
-            env.step(a)
-        t_env = time.perf_counter() - t
-        # bare physics on the same model, same substeps, controls set once per control step
+        # Bare physics doing the same work: from the same state, with the controls the env set at each
+        # step, so the same contacts and solver iterations (before 2026-12-20 this benchmark compared the
+        # env's moving arm with a static arm from a cold start, a cheaper workload, and the ratio was
+        # inflated). The two run interleaved in blocks of BLOCK steps, each block replayed right after
+        # the env ran it, so that these machines' clock drift (±20-30 %) lands on both alike.
         m, d = sim.model, mujoco.MjData(sim.model)
-        d.qpos[:] = sim.data.qpos
-        d.ctrl[:] = sim.data.ctrl
-        t = time.perf_counter()
-        for _ in range(args.steps):
-            d.ctrl[:] = sim.data.ctrl
-            mujoco.mj_step(m, d, nstep=sim.n_substeps)
-        t_bare = time.perf_counter() - t
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, warm start, ctrl, mocap: all mj_step reads
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        ctrls = np.empty((BLOCK, m.nu))
+        t_env = t_bare = 0.0
+        same = True
+        for k in range(0, len(actions), BLOCK):
+            block = actions[k : k + BLOCK]
+            mujoco.mj_getState(m, sim.data, state, spec)
+            t = time.perf_counter()
+            for i, a in enumerate(block):
+                env.step(a)
+                ctrls[i] = sim.data.ctrl  # charged to the env (a 14-float copy)
+            t_env += time.perf_counter() - t
+            mujoco.mj_setState(m, d, state, spec)
+            t = time.perf_counter()
+            for c in ctrls[: len(block)]:
+                d.ctrl[:] = c
+                mujoco.mj_step(m, d, nstep=sim.n_substeps)
+            t_bare += time.perf_counter() - t
+            same &= bool(np.array_equal(d.qpos, sim.data.qpos))
         rows.append((mode, args.steps, sim.n_substeps, t_env / args.steps * 1e3, t_bare / args.steps * 1e3,
-                     t_env / t_bare, t_first * 1e3))
+                     t_env / t_bare, t_first * 1e3, same))
         env.close()
     print(f"{'control mode':12s} {'steps':>6s} {'substeps':>8s} {'env ms/step':>12s} {'mj_step ms':>11s} {'ratio':>6s}"
-          f" {'first step ms':>14s}")
+          f" {'first step ms':>14s} {'same trajectory':>15s}")
     for r in rows:
-        print(f"{r[0]:12s} {r[1]:6d} {r[2]:8d} {r[3]:12.3f} {r[4]:11.3f} {r[5]:6.2f} {r[6]:14.1f}")
+        print(f"{r[0]:12s} {r[1]:6d} {r[2]:8d} {r[3]:12.3f} {r[4]:11.3f} {r[5]:6.2f} {r[6]:14.1f} {str(r[7]):>15s}")
 
 
 if __name__ == "__main__":
