@@ -513,3 +513,40 @@ def test_revision_4_regenerates_the_committed_mini_evaluation_cases(tmp_path):
                  root / "manifest.csv", weak=same_episodes, committed_platform=made_on)
 
 
+
+
+def test_draft_revision_5_places_every_hold_and_keeps_what_revision_4_keeps_an_episode_to(monkeypatch):
+    """Draft revision 5 (issue 19 item 5) is revision 4 with a cheaper candidate search, and nothing
+    else: no hand is fitted (a fit took 68 % of revision 4's generation time), and each kept episode
+    still passes the schema and the pair filter, reproducibly."""
+    import h2g_bench.synth.generator as generator
+    from h2g_bench.synth.suites import DRAFT_REVISIONS, REVISIONS
+
+    r4, r5 = REVISIONS[4], DRAFT_REVISIONS[5]
+    changed = {k for k, v in r5.to_json().items() if r4.to_json()[k] != v}
+    assert changed == {"start_grasps", "hold_reach_screen", "ik_stall_iters"}
+    assert (r4.start_grasps, r4.hold_reach_screen, r4.ik_stall_iters) == ("fit", False, 0)
+
+    def no_fit(*a, **k):
+        raise AssertionError("revision 5 fits no hand")
+
+    monkeypatch.setattr(generator, "fit_hand", no_fit)
+    rng = np.random.default_rng(7)
+    fam, mesh = make_object("necessities", rng)
+    obj = ObjectAsset.build("obj", "necessities", fam, mesh, 7)
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    kept = {}
+    for kind in ("transfer", "in_plane"):
+        for attempt in range(12):
+            seed = derive_seed(3, kind, attempt)
+            try:
+                kept[kind] = (seed, generate_episode(obj, demo, "exo_topdown", "e", seed, r5, kind))
+                break
+            except Rejected:
+                continue
+    assert set(kept) == {"transfer", "in_plane"}
+    for kind, (seed, ep) in kept.items():
+        validate_episode(ep)
+        assert ep.attrs["pair_similarity"] >= r5.similarity_threshold
+        again = generate_episode(obj, demo, "exo_topdown", "e", seed, r5, kind)
+        assert npz_bytes(episode_to_arrays(again)) == npz_bytes(episode_to_arrays(ep))

@@ -84,6 +84,38 @@ def test_the_generator_keeps_only_holds_usable_at_both_faces_and_reached(box, mo
     assert kept >= (1 if mode == "hand_first" else 2)
 
 
+def test_a_placed_start_hold_is_usable_at_the_start_within_the_bound_and_reached(box):
+    """start_grasps="placed" (draft revision 5): the other motions' holds are placed like a flip's, on
+    grasps an arm reaches, and kept only where the pair is within the centre bound and still reached."""
+    from dataclasses import replace
+
+    from h2g_bench.sim.kinematics import arm_kinematics
+    from h2g_bench.synth.generator import GeneratorConfig, Rejected, _placed_start_grasp, _pregrasp
+    from h2g_bench.synth.suites import generator_config
+
+    cfg = replace(generator_config(4), start_grasps="placed", ik_stall_iters=10)
+    hand = HandModel(0.19, "right", 778, seed=0)
+    kept = 0
+    for seed in range(6):
+        O1 = box.resting_pose(0, 0.5 * seed, (0.40, 0.12))
+        try:
+            k2, arm, hg, g, c = _placed_start_grasp(box, hand, 0.1, np.random.default_rng(seed), cfg, O1)
+        except Rejected as e:
+            assert str(e).startswith(("placed hold:", "no grasp"))
+            continue
+        kept += 1
+        assert k2 is None and hg is not None and table_feasible_grasps(O1, [g])
+        assert np.linalg.norm(c - g.T_obj_tcp[:3, 3]) <= cfg.max_centre_offset
+        W = O1 @ g.T_obj_tcp
+        assert all(arm_kinematics(arm).ik(T, None, restarts=4, rng=np.random.default_rng(0)).success
+                   for T in (W, _pregrasp(W)))
+    assert kept >= 3
+    with pytest.raises(ValueError, match="start_grasps"):
+        GeneratorConfig(start_grasps="fitted")
+    with pytest.raises(ValueError, match="start_grasp_tries"):
+        GeneratorConfig(start_grasp_tries=0)
+
+
 def test_a_turn_over_tips_about_the_narrowest_horizontal_axis(box):
     from h2g_bench.synth.hand_first import flip_axes
 

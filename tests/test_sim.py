@@ -45,6 +45,29 @@ def test_ik_reaches_random_reachable_poses():
     assert ok >= 36
 
 
+def test_a_stalled_ik_attempt_stops_early_and_a_converging_one_is_untouched():
+    """GeneratorConfig.ik_stall_iters (draft revision 5): an attempt out of reach ends once its error stops
+    falling, long before max_iters; a solve that converges without stalling gives the same bits with or
+    without the rule (the rule only reads the errors), so only failing reach checks get cheaper."""
+    kin = arm_kinematics("left")
+    far = make_pose(R_DOWN, [1.5, 0.3, 0.9])
+    full, cut = (kin.ik(far, None, restarts=0, max_iters=80, stall_iters=s) for s in (0, 10))
+    assert not full.success and not cut.success
+    assert full.iterations == 80 and cut.iterations <= 40
+    rng = np.random.default_rng(5)
+    same = 0
+    for _ in range(30):
+        q = rng.uniform(kin.lower, kin.upper)
+        T = kin.fk(np.clip(q + rng.normal(0, 0.3, 6), kin.lower, kin.upper))
+        a, b = kin.ik(T, q, restarts=0, max_iters=80), kin.ik(T, q, restarts=0, max_iters=80, stall_iters=10)
+        if b.success and b.iterations == a.iterations:
+            same += 1
+            assert a.success and np.array_equal(a.q, b.q) and a.pos_err == b.pos_err
+        else:  # stopped early: only ever a solve that had stalled, reported as it stood
+            assert b.iterations < a.iterations
+    assert same >= 20
+
+
 def test_unreachable_pose_gives_best_effort_not_crash():
     kin = arm_kinematics("left")
     res = kin.ik(make_pose(R_DOWN, [2.0, 0.0, 0.5]), restarts=2)

@@ -7,8 +7,9 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
    or from the side; the demonstrator's hand is placed on the same contact region by optimisation
    (:mod:`h2g_bench.synth.grasp_synthesis`), and the UMI grasp is then moved onto the hand's contact
    centre — the operator imitates the hand's contact area and grasp orientation. A flip needs a
-   grasp usable at both resting faces; draft revision 4 places the hand directly on one
-   (``flip_grasps="placed"``, :mod:`h2g_bench.synth.hand_first`), since the fit rarely holds on them.
+   grasp usable at both resting faces; revision 4 places the hand directly on one
+   (``flip_grasps="placed"``, :mod:`h2g_bench.synth.hand_first`), since the fit rarely holds on them,
+   and draft revision 5 places every hold so (``start_grasps="placed"``), on grasps an arm reaches.
 3. Motion: in-plane rotation, vertical flip (another resting pose) or a plain transfer; lift,
    carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.synth.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
@@ -167,6 +168,23 @@ class GeneratorConfig:
     # the hand (_placed_flip, hand_first.placed_hold).
     flip_grasps: str = "fit"
     flip_grasp_tries: int = 6  # with flip_grasps="placed": grasps usable at both faces tried per start pose
+    # How the hand grasp of the other motions (transfer, in-plane rotation) is found. "fit" (revisions
+    # 2-4): the hand optimised onto each of up to 4 reachable antipodal grasps (grasp_synthesis.fit_hand).
+    # "placed" (draft revision 5): the hand placed directly on a reachable grasp and re-aimed onto its
+    # region, the UMI imitating the hand, as revision 4 holds its flips (_placed_start_grasp,
+    # hand_first.placed_hold). Why: on revision 4, fit_hand took 68 % of generation time (train objects
+    # 100-101 of full: 1,137 fits, 85 ms each, for 8 kept episodes), since most fits converge with
+    # their contact centre beyond max_centre_offset and the take is thrown away.
+    start_grasps: str = "fit"
+    start_grasp_tries: int = 6  # with start_grasps="placed": reachable grasps a hand is placed on per take
+    # The generator's reach checks end an IK attempt that has stalled (ArmKinematics.ik's stall_iters;
+    # kinematics.STALL_GAIN says how it was calibrated). 0 (revisions 2-4): every attempt runs to its 80
+    # iterations. The executor, and so the oracle's validation replay, never stops early.
+    ik_stall_iters: int = 0
+    # Placed flip holds (flip_grasps="placed") only on grasps an arm reaches at the start, as
+    # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first
+    # flip_grasp_tries grasps get a hand, and a hold out of reach is rejected after it was placed.
+    hold_reach_screen: bool = False
     end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
     # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see fit_hand)
     hand_fit_jacobian: str = "numeric"
@@ -201,13 +219,15 @@ class GeneratorConfig:
         for name, allowed in (("flip_face", ("random", "fitting")), ("validation_replay", ("seed0", "as_run")),
                               ("hand_fit_jacobian", JACOBIANS),
                               ("object_pose_observation", ("exact", "tracked")),
-                              ("flip_grasps", ("fit", "hand_first", "placed"))):
+                              ("flip_grasps", ("fit", "hand_first", "placed")),
+                              ("start_grasps", ("fit", "placed"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
         if not 0.0 <= self.flip_capable_share < 1.0:
             raise ValueError(f"GeneratorConfig.flip_capable_share must lie in [0, 1), not {self.flip_capable_share}")
-        if self.flip_grasp_tries < 1:
-            raise ValueError(f"GeneratorConfig.flip_grasp_tries must be at least 1, not {self.flip_grasp_tries}")
+        for name in ("flip_grasp_tries", "start_grasp_tries"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"GeneratorConfig.{name} must be at least 1, not {getattr(self, name)}")
         if not 0.0 <= self.imitation_regrasp_deg <= 180.0:
             raise ValueError(f"GeneratorConfig.imitation_regrasp_deg must lie in [0, 180], not {self.imitation_regrasp_deg}")
         lo, hi = self.displacement_range
@@ -301,21 +321,23 @@ class Rejected(Exception):
 
 
 # ----------------------------------------------------------------------------- helpers
-def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator) -> bool:
-    """IK along the poses with warm starts (a path the arm can follow without jumping)."""
+def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stall_iters: int = 0) -> bool:
+    """IK along the poses with warm starts (a path the arm can follow without jumping); ``stall_iters``:
+    GeneratorConfig.ik_stall_iters."""
     kin = arm_kinematics(arm)
     q = None
     for T in poses:
-        r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, max_iters=80)
+        r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, max_iters=80, stall_iters=stall_iters)
         if not r.success:
             return False
         q = r.q
     return True
 
 
-def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator) -> bool:
+def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator,
+                         stall_iters: int = 0) -> bool:
     kin = arm_kinematics(arm)
-    return all(kin.ik(T, None, restarts=4, rng=rng, max_iters=80).success for T in (W1, W2))
+    return all(kin.ik(T, None, restarts=4, rng=rng, max_iters=80, stall_iters=stall_iters).success for T in (W1, W2))
 
 
 def _target_in_workspace(xy1: tuple[float, float], dist: float, direction: float, rng: np.random.Generator,
@@ -469,6 +491,8 @@ def _plan_task(obj: ObjectAsset, hand: HandModel, kind: str, mass: float, rng: n
         k2_flip, arm, hg, grasp, c_obj = _hand_first_flip(obj, hand, k1, O1, mass, rng, cfg)
     elif cfg.flip_grasps == "placed" and kind == "flip" and len(obj.stable) > 1:
         k2_flip, arm, hg, grasp, c_obj = _placed_flip(obj, hand, k1, O1, mass, rng, cfg)
+    elif cfg.start_grasps == "placed" and not (kind == "flip" and len(obj.stable) > 1):
+        k2_flip, arm, hg, grasp, c_obj = _placed_start_grasp(obj, hand, mass, rng, cfg, O1)
     else:
         k2_flip, arm, hg, grasp, c_obj = _fitted_start_grasp(obj, hand, kind, mass, rng, cfg, k1, O1)
     W1 = O1 @ grasp.T_obj_tcp
@@ -491,7 +515,7 @@ def _fitted_start_grasp(obj: ObjectAsset, hand: HandModel, kind: str, mass: floa
     reachable: list[Grasp] = []
     for gi in rng.permutation(len(feasible))[:40]:
         W = O1 @ feasible[gi].T_obj_tcp
-        if any(_reachable(a, [W, _pregrasp(W)], rng) for a in (arm, *[x for x in ARMS if x != arm])):
+        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in (arm, *[x for x in ARMS if x != arm])):
             reachable.append(feasible[gi])
             if len(reachable) == 4:
                 break
@@ -530,26 +554,78 @@ def _hand_first_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray,
                                                        axes=axes[k2] or None)
         if hg is None:
             continue
-        used, grasp, why = _flip_hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
+        used, grasp, why = _hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
         if used:
             return k2, used, hg, grasp, c_obj
     raise Rejected(f"hand-first flip: {why}")
 
 
-def _flip_hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int, grasp: Grasp, c_obj: np.ndarray, arm: str,
-                      rng: np.random.Generator, cfg: GeneratorConfig) -> tuple[str | None, Grasp, str]:
-    """(the arm that reaches it, the grasp as usable at the start, "") for a flip hold that clears the
-    table at both faces, pairs within ``cfg.max_centre_offset`` and an arm reaches; else (None, the
-    grasp, why not)."""
+def _placed_start_grasp(obj: ObjectAsset, hand: HandModel, mass: float, rng: np.random.Generator,
+                        cfg: GeneratorConfig, O1: np.ndarray):
+    """:func:`_fitted_start_grasp` with ``start_grasps="placed"``: the demonstrator's hand placed on up to
+    ``cfg.start_grasp_tries`` table-feasible grasps that an arm reaches at the start, as :func:`_placed_flip`
+    holds a flip (:func:`_placed_hold_on`)."""
+    feasible = table_feasible_grasps(O1, obj.grasps)
+    if not feasible:
+        raise Rejected("no grasp approachable from above or the side at the start pose")
+    found, why = _placed_hold_on(obj, hand, feasible, O1, None, mass, rng, cfg, cfg.start_grasp_tries, True)
+    if found is None:
+        raise Rejected(f"placed hold: {why}")
+    return (None, *found)
+
+
+def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: np.ndarray, k2: int | None,
+                    mass: float, rng: np.random.Generator, cfg: GeneratorConfig, tries: int,
+                    screen_reach: bool) -> tuple[tuple | None, str]:
+    """((arm, hand grasp, UMI grasp, contact centre), "") for the first of ``grasps``, in random order,
+    on which the demonstrator's hand is placed and re-aimed (:func:`~h2g_bench.synth.hand_first.placed_hold`)
+    and the hold is usable (:func:`_hold_usable`: at the start, and at face ``k2`` for a flip); at most
+    ``tries`` holds are placed. Else (None, why the last try failed).
+
+    ``screen_reach``: a grasp no arm reaches at the start is passed over before a hand is placed on it
+    (a hand costs ~65 ms, a reach check a few), and does not count as a try; the final hold, which the
+    UMI's imitation moves by up to the centre bound, is checked again. Without it (revision 4's flips)
+    the first ``tries`` grasps get a hand whether or not the robot can reach them."""
+    from h2g_bench.synth.hand_first import placed_hold
+
+    arm = "left" if O1[1, 3] >= 0 else "right"
+    arms = (arm, *[x for x in ARMS if x != arm])
+    order = rng.permutation(len(grasps))
+    why, tried = ("no grasp reachable by either arm at the start pose" if screen_reach else "no try"), 0
+    for gi in order[:40] if screen_reach else order[:tries]:
+        base = grasps[gi]
+        if screen_reach:
+            W = O1 @ base.T_obj_tcp
+            if not any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in arms):
+                continue
+        tried += 1
+        hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
+                                            cfg.max_centre_offset)
+        if hg is not None:
+            used, grasp, why = _hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
+            if used:
+                return (used, hg, grasp, c_obj), ""
+        if tried == tries:
+            break
+    return None, why
+
+
+def _hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int | None, grasp: Grasp, c_obj: np.ndarray, arm: str,
+                 rng: np.random.Generator, cfg: GeneratorConfig) -> tuple[str | None, Grasp, str]:
+    """(the arm that reaches it, the grasp as usable at the start, "") for a placed hold that clears the
+    table at the start (and, for a flip to face ``k2``, there too), pairs within ``cfg.max_centre_offset``
+    and an arm reaches; else (None, the grasp, why not)."""
     at_start = table_feasible_grasps(O1, [grasp])
-    if not at_start or not grasps_fitting_face(obj, at_start, k2):
+    if not at_start:
+        return None, grasp, "the hold does not clear the table" + ("" if k2 is None else " at both faces")
+    if k2 is not None and not grasps_fitting_face(obj, at_start, k2):
         return None, grasp, "the hold does not clear the table at both faces"
     grasp = at_start[0]
     if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
         return None, grasp, "centre offset"
     W = O1 @ grasp.T_obj_tcp
     for a in (arm, *[x for x in ARMS if x != arm]):
-        if _reachable(a, [W, _pregrasp(W)], rng):
+        if _reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters):
             return a, grasp, ""
     return None, grasp, "no arm reaches the hold at the start pose"
 
@@ -561,23 +637,14 @@ def _placed_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray, mas
     then, for up to ``cfg.flip_grasp_tries`` of those grasps, the demonstrator's hand placed on it and
     re-aimed onto its region, and the UMI imitating the hand (:func:`~h2g_bench.synth.hand_first.placed_hold`);
     kept when the pair is within the centre bound, usable at both faces and reached by an arm."""
-    from h2g_bench.synth.hand_first import placed_hold
-
     at_start = table_feasible_grasps(O1, obj.grasps)
     if not at_start:
         raise Rejected("no grasp approachable from above or the side at the start pose")
     k2, fitting = flip_face(obj, at_start, k1, rng, "fitting", cfg.flip_min_tilt_deg)
-    arm = "left" if O1[1, 3] >= 0 else "right"
-    why = "no try"
-    for gi in rng.permutation(len(fitting))[: cfg.flip_grasp_tries]:
-        base = fitting[gi]
-        hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
-                                            cfg.max_centre_offset)
-        if hg is None:
-            continue
-        used, grasp, why = _flip_hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
-        if used:
-            return k2, used, hg, grasp, c_obj
+    found, why = _placed_hold_on(obj, hand, fitting, O1, k2, mass, rng, cfg, cfg.flip_grasp_tries,
+                                 cfg.hold_reach_screen)
+    if found is not None:
+        return (k2, *found)
     raise Rejected(f"placed flip: {why}")
 
 
@@ -622,7 +689,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         W2 = O2 @ grasp.T_obj_tcp
         if not (approach_ok(W2) and clears_table(W2, grasp.width)):
             continue
-        arms = [a for a in (arm, *[x for x in ARMS if x != arm]) if _endpoints_reachable(a, W1, W2, rng)]
+        arms = [a for a in (arm, *[x for x in ARMS if x != arm]) if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters)]
         if not arms:
             continue
         mid = 0.5 * (O1[:3, 3] + O2[:3, 3])
@@ -633,7 +700,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         if min(p[2, 3] for p in W_path) < TABLE_TOP_Z + 0.01:
             continue
         for a in arms:
-            if _reachable(a, checks, rng):
+            if _reachable(a, checks, rng, cfg.ik_stall_iters):
                 chosen = (O2, t_obj, O_path, W_path, a)
                 break
         if chosen:

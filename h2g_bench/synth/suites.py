@@ -114,9 +114,15 @@ REVISIONS: dict[int, GeneratorConfig] = {
 }
 # Draft revisions: under construction, opt-in with --data-revision, never the default. A draft's
 # preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
-# never reused) and no result on a draft is comparable across commits. None is open: revision 4 was
-# the draft of issue 19 until its preset was final (2026-12-18).
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
+# never reused) and no result on a draft is comparable across commits. Revision 4 was the draft of
+# issue 19 until its preset was final (2026-12-18).
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
+    # Draft 5 (issue 19 item 5, generation throughput): revision 4 with cheaper candidate search. Every
+    # hold is placed, not fitted (start_grasps), only on grasps an arm reaches (hold_reach_screen), and
+    # the reach checks stop stalled IK solves (ik_stall_iters). docs/data.md ("Draft revision 5") has the
+    # measurements.
+    5: replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=True, ik_stall_iters=10),
+}
 GENERATOR_REVISION = 4  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
