@@ -172,7 +172,7 @@ def step_table(args) -> None:
             t = time.perf_counter()
             for i, a in enumerate(block):
                 env.step(a)
-                ctrls[i] = sim.data.ctrl  # charged to the env (a 14-float copy)
+                ctrls[i] = sim.data.ctrl  # charged to the env (a copy of nu floats)
             t_env += time.perf_counter() - t
             mujoco.mj_setState(m, d, state, spec)
             t = time.perf_counter()
