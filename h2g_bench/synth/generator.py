@@ -334,6 +334,11 @@ def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stal
     return True
 
 
+def _arms_first(arm: str) -> tuple[str, ...]:
+    """Both arms, ``arm`` (the one on the object's side) first: the order every reach check tries them."""
+    return (arm, *[x for x in ARMS if x != arm])
+
+
 def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator,
                          stall_iters: int = 0) -> bool:
     kin = arm_kinematics(arm)
@@ -515,7 +520,7 @@ def _fitted_start_grasp(obj: ObjectAsset, hand: HandModel, kind: str, mass: floa
     reachable: list[Grasp] = []
     for gi in rng.permutation(len(feasible))[:40]:
         W = O1 @ feasible[gi].T_obj_tcp
-        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in (arm, *[x for x in ARMS if x != arm])):
+        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in _arms_first(arm)):
             reachable.append(feasible[gi])
             if len(reachable) == 4:
                 break
@@ -589,7 +594,7 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
     from h2g_bench.synth.hand_first import placed_hold
 
     arm = "left" if O1[1, 3] >= 0 else "right"
-    arms = (arm, *[x for x in ARMS if x != arm])
+    arms = _arms_first(arm)
     order = rng.permutation(len(grasps))
     why, tried = ("no grasp reachable by either arm at the start pose" if screen_reach else "no try"), 0
     for gi in order[:40] if screen_reach else order[:tries]:
@@ -616,15 +621,13 @@ def _hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int | None, grasp: Grasp,
     table at the start (and, for a flip to face ``k2``, there too), pairs within ``cfg.max_centre_offset``
     and an arm reaches; else (None, the grasp, why not)."""
     at_start = table_feasible_grasps(O1, [grasp])
-    if not at_start:
+    if not at_start or (k2 is not None and not grasps_fitting_face(obj, at_start, k2)):
         return None, grasp, "the hold does not clear the table" + ("" if k2 is None else " at both faces")
-    if k2 is not None and not grasps_fitting_face(obj, at_start, k2):
-        return None, grasp, "the hold does not clear the table at both faces"
     grasp = at_start[0]
     if np.linalg.norm(c_obj - grasp.T_obj_tcp[:3, 3]) > cfg.max_centre_offset:
         return None, grasp, "centre offset"
     W = O1 @ grasp.T_obj_tcp
-    for a in (arm, *[x for x in ARMS if x != arm]):
+    for a in _arms_first(arm):
         if _reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters):
             return a, grasp, ""
     return None, grasp, "no arm reaches the hold at the start pose"
@@ -689,7 +692,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         W2 = O2 @ grasp.T_obj_tcp
         if not (approach_ok(W2) and clears_table(W2, grasp.width)):
             continue
-        arms = [a for a in (arm, *[x for x in ARMS if x != arm]) if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters)]
+        arms = [a for a in _arms_first(arm) if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters)]
         if not arms:
             continue
         mid = 0.5 * (O1[:3, 3] + O2[:3, 3])
