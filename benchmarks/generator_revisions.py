@@ -3,7 +3,7 @@
 Prints a table; not a test. Usage:
     python benchmarks/generator_revisions.py [--objects 10] [--split train|test] [--first N] [--workers 2]
         [--revisions 2 3]
-        [--variant 'label:key=value,key=value' ...]
+        [--variant 'label:key=value,key=value' ...] [--per-object]
 
 Builds the same N training-object units of the ``full`` plan (objects that ``mini`` does not use; or,
 with ``--split test --first 0``, evaluation objects, which both suites share) into
@@ -11,6 +11,9 @@ a temporary folder per revision (and per ``--variant``: a revision's preset with
 for calibration experiments) and reports the realised motion mix against the configured one, the
 rotation of flips, the retained pairs' similarity (the paper: mean 0.957, median 0.958), the share
 flagged by the oracle replay, episodes kept per slot, and CPU seconds per kept episode.
+``--per-object`` adds a line per object under each generator (kept of planned, CPU seconds, similarity,
+the commonest rejections): a suite-wide figure can hide one object whose cases collapse under a preset,
+as test-001's did with a 6.5 mm centre bound on draft revision 5 (docs/data.md).
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ def main() -> None:
     ap.add_argument("--revisions", type=int, nargs="*", default=sorted(REVISIONS),
                     help="listed revisions, or draft ones (suites.DRAFT_REVISIONS)")
     ap.add_argument("--variant", action="append", default=[], help="label@revision:key=value,key=value")
+    ap.add_argument("--per-object", action="store_true", help="also print each object's kept cases, CPU "
+                    "seconds, similarity and commonest rejections")
     a = ap.parse_args()
     names = {object_id(a.split, i) for i in range(a.first, a.first + a.objects)}
     units = [u for u in plan_units(SUITES["full"]) if u.object_id in names]
@@ -85,6 +90,18 @@ def main() -> None:
         replaced = sum(rec["rejected"].get("object replaced", 0) for rec in recs)
         print(f"{label:22s} {len(rows):5d} {share['flip']:5.1f}% {share['in_plane']:7.1f}% {share['transfer']:7.1f}% "
               f"{med:>9s} {sim.mean():8.4f} {np.median(sim):7.4f} {fails:6.1f}% {cpu / n:6.1f} {replaced:8d}", flush=True)
+        if a.per_object:
+            for rec in sorted(recs, key=lambda r: r["object_id"]):
+                print("  " + per_object_line(rec), flush=True)
+
+
+def per_object_line(rec: dict) -> str:
+    """One object's record (suites.run_units) as a line: kept of planned, CPU s, similarity, top rejections."""
+    sims = [float(r["pair_similarity"]) for r in rec["rows"]]
+    sim = f"{np.mean(sims):.4f}" if sims else "–"
+    top = sorted(rec["rejected"].items(), key=lambda kv: (-kv[1], kv[0]))[:3]
+    why = "; ".join(f"{k} ×{v}" for k, v in top) or "no rejection"
+    return f"{rec['object_id']}: kept {len(rec['rows'])} of {rec['slots']}, {rec['seconds']:.0f} s, similarity {sim}, {why}"
 
 
 if __name__ == "__main__":

@@ -120,7 +120,8 @@ DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
     # Draft 5 (issue 19 item 5, generation throughput): revision 4 with cheaper candidate search. Every
     # hold is placed, not fitted (start_grasps), only on grasps an arm reaches (hold_reach_screen), and
     # the reach checks stop stalled IK solves (ik_stall_iters). docs/data.md ("Draft revision 5") has the
-    # measurements.
+    # measurements. Not final: its evaluation pairs sit below the paper's similarity at the 7 mm bound, and
+    # 6.5 mm, which matches it on training objects, keeps 1 of test-001's 8 cases (docs/data.md, "Calibrating").
     5: replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=True, ik_stall_iters=10),
 }
 GENERATOR_REVISION = 4  # the default revision: the one the shipped checkpoints and committed rows used
