@@ -334,6 +334,11 @@ def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stal
     return True
 
 
+def _side_arm(O1: np.ndarray) -> str:
+    """The arm on the object's side of the table at pose ``O1`` (y ≥ 0 is the left arm's): tried first."""
+    return "left" if O1[1, 3] >= 0 else "right"
+
+
 def _arms_first(arm: str) -> tuple[str, ...]:
     """Both arms, ``arm`` (the one on the object's side) first: the order every reach check tries them."""
     return (arm, *[x for x in ARMS if x != arm])
@@ -508,14 +513,13 @@ def _fitted_start_grasp(obj: ObjectAsset, hand: HandModel, kind: str, mass: floa
                         cfg: GeneratorConfig, k1: int, O1: np.ndarray):
     """(flip face or None, arm, hand grasp, UMI grasp, hand contact centre): a table-feasible antipodal
     grasp the robot reaches, with the demonstrator's hand fitted onto it (revisions 2, 3)."""
-    xy1 = (O1[0, 3], O1[1, 3])
     feasible = table_feasible_grasps(O1, obj.grasps)
     if not feasible:
         raise Rejected("no grasp approachable from above or the side at the start pose")
     k2_flip = None
     if cfg.flip_aware_grasps and kind == "flip" and len(obj.stable) > 1:
         k2_flip, feasible = flip_face(obj, feasible, k1, rng, cfg.flip_face)
-    arm = "left" if xy1[1] >= 0 else "right"
+    arm = _side_arm(O1)
     # grasps the robot can reach at the start (a demonstrator imitating within the robot's reach)
     reachable: list[Grasp] = []
     for gi in rng.permutation(len(feasible))[:40]:
@@ -552,7 +556,7 @@ def _hand_first_flip(obj: ObjectAsset, hand: HandModel, k1: int, O1: np.ndarray,
     p = obj.stable_prob[others] / obj.stable_prob[others].sum()
     k2 = int(others[int(rng.choice(len(others), p=p))])
     gtype = choose_grasp_type(float(np.median([g.width for g in obj.grasps])), mass, rng)
-    arm = "left" if O1[1, 3] >= 0 else "right"
+    arm = _side_arm(O1)
     why = "no try"
     for _ in range(3):
         hg, grasp, c_obj, why = hand_first_flip_grasp(obj, hand, gtype, obj.stable[k1], obj.stable[k2], rng,
@@ -593,7 +597,7 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
     the first ``tries`` grasps get a hand whether or not the robot can reach them."""
     from h2g_bench.synth.hand_first import placed_hold
 
-    arm = "left" if O1[1, 3] >= 0 else "right"
+    arm = _side_arm(O1)
     arms = _arms_first(arm)
     order = rng.permutation(len(grasps))
     why, tried = ("no grasp reachable by either arm at the start pose" if screen_reach else "no try"), 0
