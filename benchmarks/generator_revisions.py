@@ -13,7 +13,7 @@ rotation of flips, the retained pairs' similarity (the paper: mean 0.957, median
 flagged by the oracle replay, episodes kept per slot, and CPU seconds per kept episode.
 ``--per-object`` adds a line per object under each generator (kept of planned, CPU seconds, similarity,
 the commonest rejections): a suite-wide figure can hide one object whose cases collapse under a preset,
-as test-001's did with a 6.5 mm centre bound on draft revision 5 (docs/data.md).
+as test-001's did with a 6.5 mm centre bound on revision 5, then a draft (docs/data.md).
 """
 
 from __future__ import annotations

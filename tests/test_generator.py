@@ -255,14 +255,15 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
 def test_a_draft_revision_is_opt_in_and_its_cache_folder_names_its_preset(monkeypatch):
     from h2g_bench.synth import suites
 
-    draft = replace(suites.REVISIONS[4], min_displacement=0.15, displacement_range=(0.2, 0.3))
-    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {5: draft})
+    draft = replace(suites.REVISIONS[5], min_displacement=0.15, displacement_range=(0.2, 0.3))
+    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {6: draft})
     assert suites.GENERATOR_REVISION not in suites.DRAFT_REVISIONS
-    assert suites.generator_config(5) == draft
-    name = suites.suite_root("mini", 0, 5).name
-    assert name.startswith("h2g-synth-mini-v1-g5-draft-") and name.endswith("-seed0")
-    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {5: replace(draft, min_displacement=0.16)})
-    assert suites.suite_root("mini", 0, 5).name != name  # an edited draft never reuses a stale cache
+    assert suites.generator_config(6) == draft
+    name = suites.suite_root("mini", 0, 6).name
+    assert name.startswith("h2g-synth-mini-v1-g6-draft-") and name.endswith("-seed0")
+    monkeypatch.setattr(suites, "DRAFT_REVISIONS", {6: replace(draft, min_displacement=0.16)})
+    assert suites.suite_root("mini", 0, 6).name != name  # an edited draft never reuses a stale cache
+    assert suites.suite_root("mini", 0, 5).name == "h2g-synth-mini-v1-g5-seed0"  # a listed one: no preset hash
 
 
 def test_revision_4_targets_lie_at_least_twice_the_success_radius_away_inside_the_workspace():
@@ -513,19 +514,47 @@ def test_revision_4_regenerates_the_committed_mini_evaluation_cases(tmp_path):
                  root / "manifest.csv", weak=same_episodes, committed_platform=made_on)
 
 
+@pytest.mark.slow
+def test_revision_5_is_frozen_its_evaluation_object_test_003_rebuilds_byte_for_byte(tmp_path):
+    """Revision 5 is listed, so a change that moves one of its draws must fail here, as revisions 3 and 4
+    fail on theirs: test-003 (its quickest evaluation object, ~12 s) against the sha256 of each episode
+    `mini` revision 5 was built with (tests/fixtures/rev5-test-003.json), bit for bit on the platform that
+    built it; elsewhere the same episode ids."""
+    import json
+    from pathlib import Path
+
+    from platform_goldens import expect_exact
+
+    from h2g_bench.synth.suites import REVISIONS, plan_units, run_units
+
+    fixture = Path(__file__).parent / "fixtures" / "rev5-test-003.json"
+    committed = json.loads(fixture.read_text())
+    unit = next(u for u in plan_units(SUITES["mini"], 0) if u.object_id == "test-003")
+    (record,) = run_units([unit], tmp_path, REVISIONS[5])
+
+    def same_episodes(got: dict, want: dict) -> None:
+        assert sorted(got) == sorted(want)
+
+    expect_exact("mini-rev5-test-003", {r["episode_id"]: r["sha256"] for r in record["rows"]}, committed["episodes"],
+                 fixture, weak=same_episodes, committed_platform=committed["numeric_platform"])
 
 
-def test_draft_revision_5_places_every_hold_and_keeps_what_revision_4_keeps_an_episode_to(monkeypatch):
-    """Draft revision 5 (issue 19 item 5) is revision 4 with a cheaper candidate search, and nothing
-    else: no hand is fitted (a fit took 68 % of revision 4's generation time), and each kept episode
-    still passes the schema and the pair filter, reproducibly."""
+
+
+def test_revision_5_places_every_hold_and_keeps_what_revision_4_keeps_an_episode_to(monkeypatch):
+    """Revision 5 (issue 19 item 5) is revision 4 with a cheaper candidate search and two settings
+    re-calibrated to keep revision 4's pair similarity and training flip share, and nothing else: no hand
+    is fitted (a fit took 68 % of revision 4's generation time), and each kept episode still passes the
+    schema and the pair filter, reproducibly."""
     import h2g_bench.synth.generator as generator
-    from h2g_bench.synth.suites import DRAFT_REVISIONS, REVISIONS
+    from h2g_bench.synth.suites import REVISIONS
 
-    r4, r5 = REVISIONS[4], DRAFT_REVISIONS[5]
+    r4, r5 = REVISIONS[4], REVISIONS[5]
     changed = {k for k, v in r5.to_json().items() if r4.to_json()[k] != v}
-    assert changed == {"start_grasps", "hold_reach_screen", "ik_stall_iters"}
+    assert changed == {"start_grasps", "hold_reach_screen", "ik_stall_iters", "max_centre_offset", "slot_motion_takes"}
     assert (r4.start_grasps, r4.hold_reach_screen, r4.ik_stall_iters) == ("fit", False, 0)
+    # every standard take of a training slot asks for the slot's motion (no more takes exist)
+    assert r5.slot_motion_takes == r5.max_attempts_per_episode and r5.max_centre_offset < r4.max_centre_offset
 
     def no_fit(*a, **k):
         raise AssertionError("revision 5 fits no hand")

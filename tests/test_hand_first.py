@@ -85,7 +85,7 @@ def test_the_generator_keeps_only_holds_usable_at_both_faces_and_reached(box, mo
 
 
 def test_a_placed_start_hold_is_usable_at_the_start_within_the_bound_and_reached(box):
-    """start_grasps="placed" (draft revision 5): the other motions' holds are placed like a flip's, on
+    """start_grasps="placed" (revision 5): the other motions' holds are placed like a flip's, on
     grasps an arm reaches, and kept only where the pair is within the centre bound and still reached."""
     from dataclasses import replace
 

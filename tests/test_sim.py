@@ -46,7 +46,7 @@ def test_ik_reaches_random_reachable_poses():
 
 
 def test_a_stalled_ik_attempt_stops_early_and_a_converging_one_is_untouched():
-    """GeneratorConfig.ik_stall_iters (draft revision 5): an attempt out of reach ends once its error stops
+    """GeneratorConfig.ik_stall_iters (revision 5): an attempt out of reach ends once its error stops
     falling, long before max_iters; a solve that converges without stalling gives the same bits with or
     without the rule (the rule only reads the errors), so only failing reach checks get cheaper."""
     kin = arm_kinematics("left")

@@ -9,7 +9,7 @@ Per episode (one task on one object, DESIGN §4 and the paper's section "Dataset
    centre — the operator imitates the hand's contact area and grasp orientation. A flip needs a
    grasp usable at both resting faces; revision 4 places the hand directly on one
    (``flip_grasps="placed"``, :mod:`h2g_bench.synth.hand_first`), since the fit rarely holds on them,
-   and draft revision 5 places every hold so (``start_grasps="placed"``), on grasps an arm reaches.
+   and revision 5 places every hold so (``start_grasps="placed"``), on grasps an arm reaches.
 3. Motion: in-plane rotation, vertical flip (another resting pose) or a plain transfer; lift,
    carry through a spatial marker, lower; min-jerk timing (:mod:`h2g_bench.synth.motion`). The
    object follows the hand rigidly with a little in-hand slip. Like a human operator imitating
@@ -170,7 +170,7 @@ class GeneratorConfig:
     flip_grasp_tries: int = 6  # with flip_grasps="placed": grasps usable at both faces tried per start pose
     # How the hand grasp of the other motions (transfer, in-plane rotation) is found. "fit" (revisions
     # 2-4): the hand optimised onto each of up to 4 reachable antipodal grasps (grasp_synthesis.fit_hand).
-    # "placed" (draft revision 5): the hand placed directly on a reachable grasp and re-aimed onto its
+    # "placed" (revision 5): the hand placed directly on a reachable grasp and re-aimed onto its
     # region, the UMI imitating the hand, as revision 4 holds its flips (_placed_start_grasp,
     # hand_first.placed_hold). Why: on revision 4, fit_hand took 68 % of generation time (train objects
     # 100-101 of full: 1,137 fits, 85 ms each, for 8 kept episodes), since most fits converge with

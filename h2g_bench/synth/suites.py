@@ -112,18 +112,20 @@ REVISIONS: dict[int, GeneratorConfig] = {
                flip_grasps="placed", flip_grasp_tries=12, slot_motion_takes=4, flip_capable_share=0.6,
                flip_min_tilt_deg=45.0, max_centre_offset=0.007, eval_slot_motion_takes=60),
 }
+# Revision 5 (issue 19 item 5, generation throughput): revision 4's episodes from a cheaper search.
+# Every hold is placed, not fitted (start_grasps), only on grasps an arm reaches (hold_reach_screen), and
+# the reach checks stop stalled IK solves (ik_stall_iters). Two settings are re-calibrated to keep what
+# revision 4 has, measured on the whole of `mini` (docs/data.md, "Revision 5"): the centre bound 6.5 mm
+# (at 7 mm pair similarity fell to 0.9548 / 0.9546; the paper has 0.957 / 0.958) and every standard take
+# of a training slot asking for its motion (slot_motion_takes=6: at 4, 29.3 % of training episodes were
+# flips, under issue 19's 30 %). Listed 2026-12-21; the default once every result is rebuilt on it.
+REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=True, ik_stall_iters=10,
+                       max_centre_offset=0.0065, slot_motion_takes=6)
 # Draft revisions: under construction, opt-in with --data-revision, never the default. A draft's
 # preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
-# never reused) and no result on a draft is comparable across commits. Revision 4 was the draft of
-# issue 19 until its preset was final (2026-12-18).
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {
-    # Draft 5 (issue 19 item 5, generation throughput): revision 4 with cheaper candidate search. Every
-    # hold is placed, not fitted (start_grasps), only on grasps an arm reaches (hold_reach_screen), and
-    # the reach checks stop stalled IK solves (ik_stall_iters). docs/data.md ("Draft revision 5") has the
-    # measurements. Not final: its evaluation pairs sit below the paper's similarity at the 7 mm bound, and
-    # 6.5 mm, which matches it on training objects, keeps 1 of test-001's 8 cases (docs/data.md, "Calibrating").
-    5: replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=True, ik_stall_iters=10),
-}
+# never reused) and no result on a draft is comparable across commits. Revisions 4 and 5 were drafts
+# until their presets were final (2026-12-18, 2026-12-21).
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
 GENERATOR_REVISION = 4  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
