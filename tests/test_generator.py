@@ -487,10 +487,12 @@ def test_an_imitating_grasp_lies_within_the_offset_and_turn_of_the_fitted_one_an
 
 
 @pytest.mark.slow
-def test_revision_4_regenerates_the_committed_mini_evaluation_cases(tmp_path):
-    """mini's evaluation object test-003 (its quickest: ~70 s) regenerated on revision 4 equals the
-    committed eval pack's episodes, bit for bit on the platform the pack was made on (its dataset.json
-    says which); elsewhere the same episode ids (tests/platform_goldens.py)."""
+@pytest.mark.parametrize("revision", [4, 5])
+def test_a_listed_revision_regenerates_its_committed_mini_evaluation_cases(tmp_path, revision):
+    """mini's evaluation object test-003 (its quickest: ~70 s on revision 4, ~12 s on 5) regenerated on
+    each revision with a committed pack equals the pack's episodes, bit for bit on the platform the pack
+    was made on (its dataset.json says which); elsewhere the same episode ids (tests/platform_goldens.py).
+    So a generator change that moves a draw of a listed revision fails here."""
     import json
 
     from platform_goldens import expect_exact
@@ -499,46 +501,20 @@ def test_revision_4_regenerates_the_committed_mini_evaluation_cases(tmp_path):
     from h2g_bench.synth.eval_packs import committed_pack
     from h2g_bench.synth.suites import REVISIONS, pack_name, plan_units, run_units
 
-    root = committed_pack(pack_name("mini", 0, 4))
+    root = committed_pack(pack_name("mini", 0, revision))
     assert root is not None
     pack = Dataset(root)
     want = {e: r["sha256"] for e, r in pack.rows.items() if r["object_id"] == "test-003"}
+    assert len(want) == 8
     unit = next(u for u in plan_units(SUITES["mini"], 0) if u.object_id == "test-003")
-    (record,) = run_units([unit], tmp_path, REVISIONS[4])
+    (record,) = run_units([unit], tmp_path, REVISIONS[revision])
 
     def same_episodes(got: dict, committed: dict) -> None:
         assert sorted(got) == sorted(committed)
 
     made_on = json.loads((root / "dataset.json").read_text()).get("numeric_platform")
-    expect_exact("mini-rev4-test-003", {r["episode_id"]: r["sha256"] for r in record["rows"]}, want,
+    expect_exact(f"mini-rev{revision}-test-003", {r["episode_id"]: r["sha256"] for r in record["rows"]}, want,
                  root / "manifest.csv", weak=same_episodes, committed_platform=made_on)
-
-
-@pytest.mark.slow
-def test_revision_5_is_frozen_its_evaluation_object_test_003_rebuilds_byte_for_byte(tmp_path):
-    """Revision 5 is listed, so a change that moves one of its draws must fail here, as revisions 3 and 4
-    fail on theirs: test-003 (its quickest evaluation object, ~12 s) against the sha256 of each episode
-    `mini` revision 5 was built with (tests/fixtures/rev5-test-003.json), bit for bit on the platform that
-    built it; elsewhere the same episode ids."""
-    import json
-    from pathlib import Path
-
-    from platform_goldens import expect_exact
-
-    from h2g_bench.synth.suites import REVISIONS, plan_units, run_units
-
-    fixture = Path(__file__).parent / "fixtures" / "rev5-test-003.json"
-    committed = json.loads(fixture.read_text())
-    unit = next(u for u in plan_units(SUITES["mini"], 0) if u.object_id == "test-003")
-    (record,) = run_units([unit], tmp_path, REVISIONS[5])
-
-    def same_episodes(got: dict, want: dict) -> None:
-        assert sorted(got) == sorted(want)
-
-    expect_exact("mini-rev5-test-003", {r["episode_id"]: r["sha256"] for r in record["rows"]}, committed["episodes"],
-                 fixture, weak=same_episodes, committed_platform=committed["numeric_platform"])
-
-
 
 
 def test_revision_5_places_every_hold_and_keeps_what_revision_4_keeps_an_episode_to(monkeypatch):

@@ -36,6 +36,8 @@ PACK_HASHES: dict[str, str] = {
     "smoke-g4-seed0": "437032101bbbdeaf3da5d01ded2e12d7ddd03915b16cfa7ebfd542157c636ea6",
     # the default suite's, revision 4 (its evaluation splits: 302 cases)
     "mini-g4-seed0": "2661943b197ba50157af4d8b28c8576dd6ed48310e27cbd9f535f28e41b8d33f",
+    # revision 5 (listed 2026-12-21; served with --data-revision 5, the default's after its rebuild)
+    "mini-g5-seed0": "80d6301433526b205cd3db2f0729a5685b7d4395d5a63ed172e0971c3cdc1b09",
 }
 
 
