@@ -180,35 +180,43 @@ def test_by_default_a_suite_generated_here_is_evaluated_on_the_committed_splits(
     assert ensure_suite("smoke", workers=1, progress=False) == smoke_generated  # training: the suite as generated
     assert ensure_suite("smoke", workers=1, progress=False, split="train") == smoke_generated
 
-MINI4 = pack_name("mini", 0, 4)
+
+# Each listed revision's mini pack: its case counts. Empty cases are objects that could not perform their
+# cases' motions in any of the 60 takes, left empty rather than filled with another motion (docs/data.md):
+# revision 4 test-001 (1 of 8) and test-024 (5 of 8); revision 5 the same two and test-032 (6 of 7).
+MINI_PACK_COUNTS = {4: {"test": 179, "hand-scale": 35, "viewpoint": 78},
+                    5: {"test": 180, "hand-scale": 35, "viewpoint": 76}}
 
 
-def test_the_committed_mini_revision_4_pack_is_the_default_suites_test_set_with_tasks_that_need_the_task():
+@pytest.mark.parametrize("revision", sorted(MINI_PACK_COUNTS))
+def test_a_committed_mini_pack_is_a_test_set_with_tasks_that_need_the_task(revision):
     """Issue 19: the default suite's evaluation splits are committed (≤ 80 MB, hash-checked), every target
-    lies at least twice the success radius from its start (a no-op cannot pass) and at least 30 % of each
-    evaluation split are vertical flips, the paper's subject."""
+    lies at least twice the success radius from its start (a no-op cannot pass), at least 30 % of each
+    evaluation split are vertical flips, the paper's subject, and the pairs are as similar as the paper's
+    retained pairs (0.957 / 0.958 ± 0.003)."""
     from h2g_bench.metrics import SR_FRACTION, TABLE_WIDTH
     from h2g_bench.synth.stats import dataset_stats
     from h2g_bench.synth.suites import SUITES
 
-    root = committed_pack(MINI4)
-    assert root is not None, f"no committed pack {MINI4}"
+    name = pack_name("mini", 0, revision)
+    root = committed_pack(name)
+    assert root is not None, f"no committed pack {name}"
     size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
     assert size <= 80e6, size
     pack = Dataset(root, verify_hashes=True)
     spec = SUITES["mini"]
     planned = {"test": spec.test_cases, "hand-scale": 36, "viewpoint": 4 * spec.viewpoint_cases}
     counts = {s: len(pack.episode_ids(s)) for s in EVAL_SPLITS}
-    # two objects (test-001, test-024) could not perform their cases' motions in any of the 60 takes, so
-    # revision 4 leaves those 10 cases empty rather than fill them with another motion (docs/data.md)
-    assert counts == {"test": 179, "hand-scale": 35, "viewpoint": 78}
+    assert counts == MINI_PACK_COUNTS[revision]
     assert all(counts[s] >= 0.95 * planned[s] for s in EVAL_SPLITS), (counts, planned)
     _, stats = dataset_stats(pack)
     for split in EVAL_SPLITS:
         assert stats["displacement_m"][split]["min"] >= 2 * SR_FRACTION * TABLE_WIDTH, split
         assert stats["displacement_m"][split]["within_radius"] == 0, split
         assert stats["motion_pct"][split].get("flip", 0.0) >= 30.0, (split, stats["motion_pct"][split])
-    assert pack.meta["generator"]["revision"] == 4
+    sim = stats["pair_similarity"]
+    assert abs(sim["mean"] - 0.957) <= 0.003 and abs(sim["median"] - 0.958) <= 0.003, sim
+    assert pack.meta["generator"]["revision"] == revision
 
 
 def test_a_suite_built_here_copies_its_evaluation_units_from_the_pack_and_generates_only_training(tmp_path):
