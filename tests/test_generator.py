@@ -240,13 +240,14 @@ def test_generator_revisions_are_presets_with_their_own_cache_folder():
     assert REVISIONS[2] == GeneratorConfig()  # revision 2 = the defaults (the shipped data)
     assert REVISIONS[3].flip_aware_grasps and REVISIONS[3].hand_fit_jacobian == "analytic"
     # flip_face="fitting" was measured against revision 3 and not adopted; revision 4 took the slot's
-    # own motion for 4 takes and the as-run validation replay
+    # own motion for 4 takes and the as-run validation replay; revision 5 for all 6 standard takes
     assert all(c.flip_face == "random" for c in REVISIONS.values())
-    assert [c.slot_motion_takes for c in REVISIONS.values()] == [0, 0, 4]
-    assert [c.validation_replay for c in REVISIONS.values()] == ["seed0", "seed0", "as_run"]
+    assert [c.slot_motion_takes for c in REVISIONS.values()] == [0, 0, 4, 6]
+    assert [c.validation_replay for c in REVISIONS.values()] == ["seed0", "seed0", "as_run", "as_run"]
     assert generator_config() == REVISIONS[GENERATOR_REVISION]
     assert suite_root("mini", 0, 3).name == "h2g-synth-mini-v1-g3-seed0"
     assert suite_root("mini", 0, 4).name == "h2g-synth-mini-v1-g4-seed0"  # listed: its preset is final
+    assert suite_root("mini", 0, 5).name == "h2g-synth-mini-v1-g5-seed0"
     assert suite_root("mini", 0, 2) != suite_root("mini", 0, 3)
     with pytest.raises(ValueError, match="unknown generator revision 9"):
         ensure_suite("smoke", revision=9)
