@@ -41,6 +41,7 @@ Reward (``reward_mode``):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -86,6 +87,7 @@ SCENE_CACHE = 4  # compiled scenes an env keeps by default (episodes of one obje
 # item 3). None: unbounded, how the revision-3 rows were computed.
 IK_RETRY_BUDGET: int | None = 24
 REWARD_MODES = ("sparse", "dense", "normalized_dense")
+_OBS_KEYS = {a: (f"{a}_qpos", f"{a}_qvel", f"{a}_tcp_pose", f"{a}_gripper_width") for a in ARMS}
 DENSE_MAX = 5.0
 
 
@@ -397,9 +399,10 @@ class PlaceEnv(gym.Env):
         obj, target = self._pose_now("object"), self._episode.target_pose
         grasped = grip_cmd < CLOSED_BELOW and self.sim.object_in_contact_with_fingers(self.arm) >= 2
         self._was_grasped |= grasped
-        pos_err = float(np.linalg.norm(obj[:3, 3] - target[:3, 3]))
+        d = obj[:3, 3] - target[:3, 3]
+        pos_err = math.sqrt(d.dot(d))  # np.linalg.norm's own arithmetic for a vector, without its overhead
         return {
-            "success": metrics.success(obj[:3, 3], target[:3, 3]) and grip_cmd >= CLOSED_BELOW,
+            "success": metrics.success_at(pos_err) and grip_cmd >= CLOSED_BELOW,
             "is_grasped": bool(grasped),
             "position_error_m": pos_err,
             "orientation_error_deg": _angle_deg(obj[:3, :3], target[:3, :3]),
@@ -469,12 +472,12 @@ class PlaceEnv(gym.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.sim
         out = {}
-        for a in ARMS:
-            out[f"{a}_qpos"] = s.arm_qpos(a)
-            out[f"{a}_qvel"] = s.arm_qvel(a)
-            out[f"{a}_tcp_pose"] = _pos_quat(self._pose_now(a))
-            out[f"{a}_gripper_width"] = np.array([min(max(s.gripper_width(a), -0.01), 0.11)])
-        out["object_pose"] = _pos_quat(self._pose_now("object"))
+        for a, (qpos, qvel, tcp, width) in _OBS_KEYS.items():
+            out[qpos] = s.arm_qpos(a)
+            out[qvel] = s.arm_qvel(a)
+            out[tcp] = _pos_quat_of(*s.tcp_frame(a))  # from the physics' arrays: no 4×4 for the other arm
+            out[width] = np.array([min(max(s.gripper_width(a), -0.01), 0.11)])
+        out["object_pose"] = _pos_quat_of(*s.object_frame())
         if self.privileged_target:
             out["target_pose"] = _pos_quat(self._episode.target_pose)
         if self.obs_mode != "state":
@@ -578,9 +581,9 @@ def check_action(action: Any, space: spaces.Box, control_mode: str) -> np.ndarra
     a = np.asarray(action, dtype=np.float64)
     if a.shape != space.shape:
         raise ValueError(f"action must have shape {space.shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError("action contains NaN or inf")
-    if control_mode == "ee_pose" and np.linalg.norm(a[3:7]) < 1e-6:
+    if control_mode == "ee_pose" and math.sqrt((q := a[3:7]).dot(q)) < 1e-6:
         raise ValueError("action quaternion has zero norm")
     return a
 
@@ -611,9 +614,14 @@ def _require_display() -> None:
 def _pos_quat(T: np.ndarray) -> np.ndarray:
     """[x, y, z, qw, qx, qy, qz] with qw ≥ 0, by MuJoCo's C conversion: observations are built every step
     (the actions' path keeps geometry.pose_to_pos_quat, whose bits the committed rows depend on)."""
+    return _pos_quat_of(T[:3, 3], T[:3, :3].astype(np.float64).ravel())
+
+
+def _pos_quat_of(pos: np.ndarray, mat9: np.ndarray) -> np.ndarray:
+    """:func:`_pos_quat` of a position and a row-major rotation 9-vector (MuJoCo's own layout)."""
     out = np.empty(7)
-    out[:3] = T[:3, 3]
-    mujoco.mju_mat2Quat(out[3:], T[:3, :3].astype(np.float64).ravel())
+    out[:3] = pos
+    mujoco.mju_mat2Quat(out[3:], mat9)
     if out[3] < 0:
         out[3:] *= -1.0
     return out

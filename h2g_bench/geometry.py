@@ -11,6 +11,8 @@ that defines the keypoint geometry.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from h2g_bench.grippers import KEYPOINT_FINGER_LENGTH, KEYPOINT_WIDTH
@@ -80,16 +82,21 @@ def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(w, x, y, z) → rotation matrix; the quaternion need not be unit length."""
-    q = normalize(q)
+    q = np.asarray(q, dtype=float)
     if q.shape == (4,):
         # one quaternion (every ee_pose step): the same IEEE operations on Python floats, without the
-        # ~30 NumPy calls on 0-d arrays (117 → 19 µs measured), so the bits, and the rows, stay the same
+        # ~30 NumPy calls on 0-d arrays (117 → 19 µs measured, 9.5 → 4 µs with normalize inlined), so
+        # the bits, and the rows, stay the same. normalize's norm: NumPy sums 4 squares in order.
         w, x, y, z = q.tolist()
+        n = math.sqrt(((w * w + x * x) + y * y) + z * z)
+        n = _EPS if n < _EPS else n  # np.maximum(n, _EPS), NaN included
+        w, x, y, z = w / n, x / n, y / n, z / n
         return np.array([
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ])
+    q = normalize(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack(
         [

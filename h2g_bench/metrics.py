@@ -31,7 +31,12 @@ def goa_deg(R_plan: np.ndarray, R_true: np.ndarray) -> float:
 
 
 def success(final_pos: np.ndarray, target_pos: np.ndarray, table_width: float = TABLE_WIDTH) -> bool:
-    return bool(np.linalg.norm(np.asarray(final_pos) - np.asarray(target_pos)) <= SR_FRACTION * table_width)
+    return success_at(float(np.linalg.norm(np.asarray(final_pos) - np.asarray(target_pos))), table_width)
+
+
+def success_at(distance_m: float, table_width: float = TABLE_WIDTH) -> bool:
+    """SR's test on a distance already computed (the env's per-step evaluation has it)."""
+    return bool(distance_m <= SR_FRACTION * table_width)
 
 
 def dtw_distance(a: np.ndarray, b: np.ndarray, radius: int = 1) -> float:

@@ -92,6 +92,9 @@ class ArmKinematics:
         self.T_link_tcp = pin.SE3(T_GRIPPER_TCP[:3, :3].copy(), T_GRIPPER_TCP[:3, 3].copy())
         self._tcp_from_link = self.T_link_tcp.inverse().action  # maps the link's Jacobian to the TCP's
         self.q_home = np.array([home[n] for n in self.names.joints])
+        # (q bytes, TCP pose) of the last converged solve: the env's next step starts from that very q,
+        # so its first forward kinematics is this one (the same q, so the same bits) and is not redone
+        self._last_fk: tuple[bytes, pin.SE3] | None = None
 
     # ------------------------------------------------------------------------------ FK
     def fk(self, q: np.ndarray) -> np.ndarray:
@@ -115,7 +118,7 @@ class ArmKinematics:
         of reach the solve otherwise runs to ``max_iters``. 0 (the default, every listed revision and
         the executor): run to convergence or ``max_iters``."""
         target = np.asarray(target, float)
-        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
+        if target.shape != (4, 4) or not np.isfinite(target).all():
             raise ValueError(f"IK target must be a finite 4x4 pose, got shape {target.shape}")
         oMdes = pin.SE3(target[:3, :3], target[:3, 3])
         best: IKResult | None = None
@@ -150,8 +153,12 @@ class ArmKinematics:
         target = oMdes.translation
         pos_err = rot_err = np.inf
         history: list[float] = []  # the error at each iteration, kept only where stall_iters asks
+        last = self._last_fk
         for it in range(max_iters):
-            cur = self._tcp_se3(q)
+            if it == 0 and last is not None and last[0] == q.tobytes():
+                cur = last[1]
+            else:
+                cur = self._tcp_se3(q)
             # error in the local (TCP) frame, as pin's log6 convention expects
             dM = cur.actInv(oMdes)
             err = pin.log6(dM).vector
@@ -160,6 +167,7 @@ class ArmKinematics:
             er = err[3:]
             rot_err = math.sqrt(er.dot(er))
             if pos_err < POS_TOL * 0.25 and rot_err < ROT_TOL * 0.25:
+                self._last_fk = (q.tobytes(), cur)
                 return IKResult(q, True, pos_err, rot_err, it)
             if stall_iters:
                 history.append(pos_err + 0.1 * rot_err)

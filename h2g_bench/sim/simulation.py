@@ -35,6 +35,11 @@ class Simulation:
         self.qadr = {arm: np.array([m.joint(j).qposadr[0] for j in self.names[arm].joints]) for arm in ARMS}
         self.dadr = {arm: np.array([m.joint(j).dofadr[0] for j in self.names[arm].joints]) for arm in ARMS}
         self.act = {arm: np.array([m.actuator(a).id for a in self.names[arm].actuators]) for arm in ARMS}
+        # the same addresses as slices where they are consecutive (they are in the R1 Lite's MJCF): the
+        # per-step reads and writes then cost a view, not a gather (issue 21)
+        self._qpos_at = {arm: _as_slice(self.qadr[arm]) for arm in ARMS}
+        self._qvel_at = {arm: _as_slice(self.dadr[arm]) for arm in ARMS}
+        self._ctrl_at = {arm: _as_slice(self.act[arm]) for arm in ARMS}
         self.grip_act = {arm: m.actuator(self.names[arm].gripper_actuator).id for arm in ARMS}
         self.finger_adr = {arm: m.joint(self.names[arm].fingers[0]).qposadr[0] for arm in ARMS}
         self.tcp_site = {arm: m.site(self.names[arm].tcp_site).id for arm in ARMS}
@@ -115,24 +120,25 @@ class Simulation:
 
     # ------------------------------------------------------------------------------ control
     def set_arm_target(self, arm: str, q: np.ndarray) -> None:
-        self.data.ctrl[self.act[arm]] = q
+        self.data.ctrl[self._ctrl_at[arm]] = q
 
     def arm_target(self, arm: str) -> np.ndarray:
         return self.data.ctrl[self.act[arm]].copy()
 
     def set_gripper(self, arm: str, opening: float) -> None:
         """opening ∈ [0, 1]: 0 = close (squeeze with the force limit), 1 = fully open (100 mm)."""
-        self.data.ctrl[self.grip_act[arm]] = float(np.clip(opening, 0.0, 1.0)) * G1_FINGER_RANGE
+        # min/max, not np.clip: the same value (NaN passes through both), 5 µs less on every step
+        self.data.ctrl[self.grip_act[arm]] = min(max(float(opening), 0.0), 1.0) * G1_FINGER_RANGE
 
     def step(self, n: int | None = None) -> None:
         mujoco.mj_step(self.model, self.data, nstep=self.n_substeps if n is None else n)
 
     # ------------------------------------------------------------------------------ readouts
     def arm_qpos(self, arm: str) -> np.ndarray:
-        return self.data.qpos[self.qadr[arm]].copy()
+        return self.data.qpos[self._qpos_at[arm]].copy()
 
     def arm_qvel(self, arm: str) -> np.ndarray:
-        return self.data.qvel[self.dadr[arm]].copy()
+        return self.data.qvel[self._qvel_at[arm]].copy()
 
     def gripper_width(self, arm: str) -> float:
         """Opening between the pads (m)."""
@@ -141,6 +147,17 @@ class Simulation:
     def tcp_pose(self, arm: str) -> np.ndarray:
         sid = self.tcp_site[arm]
         return _pose(self.data.site_xmat[sid], self.data.site_xpos[sid])
+
+    def tcp_frame(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
+        """The TCP's position and row-major rotation 9-vector: views of the physics' arrays, valid until
+        the next step (observations are built from them without a 4×4 pose)."""
+        sid = self.tcp_site[arm]
+        return self.data.site_xpos[sid], self.data.site_xmat[sid]
+
+    def object_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`tcp_frame` of the object's body."""
+        b = self.obj_body
+        return self.data.xpos[b], self.data.xmat[b]
 
     def object_pose(self) -> np.ndarray:
         b = self.obj_body
@@ -237,6 +254,13 @@ class Simulation:
             self.close_renderer()
         except Exception:
             pass
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as the equivalent slice where it is a run of consecutive addresses, else itself."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
