@@ -136,6 +136,34 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
     assert rec["rejected"]["no reachable flip motion"] == len(seen) - 5
 
 
+def test_a_replaced_object_leaves_no_episode_files_outside_the_manifest(tmp_path, monkeypatch):
+    """An object that fills too few slots is replaced, and the next one rewrites the slots it fills;
+    the episode files of the slots only the first one filled are removed, not left unlisted."""
+    import h2g_bench.synth.suites as suites
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit, _run_unit
+
+    template = _one_episode(3)
+    cfg = GeneratorConfig(max_attempts_per_episode=1)
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    tr = EpisodeSlot("train", demo, "exo_topdown", False)
+    unit = ObjectUnit("train-000", "necessities", 11, (tr, tr, tr))
+    # the first object fills slot 0 only (replaced: 2 of 3 missing), the second slots 1 and 2
+    good = {derive_seed(unit.seed, 0, 0, 0), derive_seed(unit.seed, 1, 1, 0), derive_seed(unit.seed, 1, 2, 0)}
+
+    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
+        if seed not in good:
+            raise Rejected("no reachable flip motion")
+        return template
+
+    monkeypatch.setattr(suites, "generate_episode", fake_generate)
+    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
+    rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
+    assert rec["rejected"]["object replaced"] == 1
+    assert [r["episode_id"] for r in rec["rows"]] == ["train-000-01", "train-000-02"]
+    on_disk = sorted(p.relative_to(tmp_path).as_posix() for p in (tmp_path / "episodes").iterdir())
+    assert on_disk == [r["file"] for r in rec["rows"]]
+
+
 def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
     from h2g_bench.grasping import table_feasible_grasps
     from h2g_bench.synth.generator import grasps_fitting_face

@@ -370,6 +370,8 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
         if len(missing) <= len(unit.slots) // 3 or obj_try == 5 or unit.mesh_file:
             break  # (a user's object is never replaced)
         rejected["object replaced"] = rejected.get("object replaced", 0) + 1
+        for row in rows:  # the next object rewrites the slots it fills; the others would stay behind, unlisted
+            (root / row["file"]).unlink(missing_ok=True)
     # An evaluation case that is still empty is recorded again on the same object until one take
     # passes the oracle (the protocol's fixed split sizes); the object was already judged above on the
     # standard budget, so this top-up never changes which object a unit keeps.
