@@ -70,6 +70,48 @@ def test_a_staged_rebuild_installs_every_checkpoint_or_none(tmp_path, monkeypatc
     assert tool.RGBD_TRAIN[0] not in tool.trained(3) and tool.RGBD_TRAIN[0] in tool.trained(4)
 
 
+def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_install_with_them(tmp_path,
+                                                                                                   monkeypatch):
+    """--stage runs too: rows under the stage, every learned run on its staged checkpoint (a run on the
+    shipped one would score the old weights), the others on none; --install copies the rows in."""
+    from h2g_bench.registry import get_method_class
+
+    tool = _rebuild_tool()
+    stage = tmp_path / "stage"
+    staged = tool.run_commands(5, ["h2g-bench"], 2, stage)
+    in_repo = tool.run_commands(5, ["h2g-bench"], 2, None)
+    assert [c[0] for c in staged] == [c[0] for c in in_repo] and len(staged) == len(tool.runs(5))
+    for (label, cmd, ck), (_, repo_cmd, repo_ck) in zip(staged, in_repo):
+        assert cmd[cmd.index("--out") + 1] == str(stage / "leaderboard" / "runs")
+        assert repo_cmd[repo_cmd.index("--out") + 1] == str(Path("leaderboard/runs"))
+        learned = getattr(get_method_class(cmd[cmd.index("--method") + 1]), "learned", False)
+        assert (ck is not None) == learned, label
+        if learned:
+            assert cmd[cmd.index("--checkpoint") + 1] == str(ck) and ck.is_relative_to(stage)
+            assert (stage / ck.relative_to(stage)).parent.name == "checkpoints"
+        assert ("--checkpoint" in repo_cmd) == (repo_ck is not None)  # only a run's own (the 2-D-flow one)
+    assert sum(c[2] is not None for c in in_repo) == 1
+    # the 2-D-flow Im2Flow2Act runs its own checkpoint, the DDPM-50 variant Im2Flow2Act's
+    by_label = {label: ck for label, _cmd, ck in staged}
+    assert by_label["run im2flow2act-2d test"] == stage / tool.RGBD_TRAIN[0][1]
+    assert by_label["run im2flow2act-ddpm50 test"] == by_label["run im2flow2act test"] != by_label["run im2flow2act-2d test"]
+    assert by_label["run cosmoh2g-ddim10 test"] == stage / "methods/cosmoh2g/checkpoints/cosmoh2g-cpu-mini"
+
+    monkeypatch.chdir(tmp_path)
+    entries = [("a", "methods/a/checkpoints/a-cpu-mini", [])]
+    (stage / entries[0][1]).mkdir(parents=True)
+    (stage / entries[0][1] / "provenance.json").write_text("{}")
+    rows = stage / "leaderboard" / "runs" / "mini"
+    rows.mkdir(parents=True)
+    (rows / "oracle__test__seed0.jsonl").write_text('{"new": 1}\n')
+    (rows / "oracle__test__seed0.jsonl.lock").write_text("")
+    (tmp_path / "leaderboard" / "runs" / "mini").mkdir(parents=True)
+    (tmp_path / "leaderboard" / "runs" / "mini" / "oracle__test__seed0.jsonl").write_text('{"old": 1}\n')
+    tool.install(stage, entries, dry=False)
+    assert (tmp_path / "leaderboard/runs/mini/oracle__test__seed0.jsonl").read_text() == '{"new": 1}\n'
+    assert not (tmp_path / "leaderboard/runs/mini/oracle__test__seed0.jsonl.lock").exists()
+
+
 def test_parallel_training_starts_the_longest_ready_job_first_and_a_dependent_after_its_dependency(capsys):
     tool = _rebuild_tool()
     jobs = [("stage1", ["train", "stage1"], None), ("short", ["train", "short"], None),

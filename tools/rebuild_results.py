@@ -17,13 +17,19 @@ measured rebuild):
 Usage: python tools/rebuild_results.py [--revision N] [--only data|train|runs|leaderboard] [--train-jobs 2]
        [--stage DIR] [--install DIR] [--dry-run]
 
-A rebuild that spans several sittings trains into a staging folder outside the repository
-(``--stage ~/.cache/h2g-bench/rebuild-g4``: the same relative checkpoint paths, so each provenance reads
-as an in-place build's; only data and train steps run) and then moves the whole set in with one commit
-(``--install DIR``, then the runs). Why: git keeps every committed version of a checkpoint, and a
-submission's diffs are capped (256 MiB): committing the eleven checkpoints (~70 MB) staged in the
-repository and then moving them counted them four times (staged, moved, and the old set removed) and
-the whole submission of sessions 18–19 was refused for its size. Commit checkpoints once, in place.
+A rebuild that spans several sittings trains and runs into a staging folder outside the repository
+(``--stage ~/.cache/h2g-bench/rebuild-g5``: the same relative checkpoint paths, so each provenance reads
+as an in-place build's; the rows go to ``DIR/leaderboard/runs``, each learned run on its staged checkpoint)
+and then moves the whole set in with one commit (``--install DIR``: checkpoints and rows, then the runs,
+which find every staged row current, and the leaderboard). The runs of the methods that train nothing
+(oracle, noop, retarget, computed, MimicFunc, 3DFlowAction) need no checkpoint, so
+``--stage DIR --only runs`` can do them while the training still goes on; the learned ones are skipped
+until their staged checkpoint is trained, and done by the next ``--only runs``.
+
+Why stage: git keeps every committed version of a checkpoint, and a submission's diffs are capped (256
+MiB): committing the eleven checkpoints (~70 MB) staged in the repository and then moving them counted
+them four times (staged, moved, and the old set removed) and the whole submission of sessions 18–19 was
+refused for its size. Commit checkpoints once, in place.
 
 ``--train-jobs 2`` trains two checkpoints at once, each on one thread, the longest first by what the
 committed checkpoints took (an ablation that reuses CosmoH2G's Stage I waits for it): on 2 cores one
@@ -109,7 +115,8 @@ def runs(rev: int) -> list[tuple]:
 
 
 def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -> None:
-    """Copy every staged checkpoint folder (``entries`` under ``stage``) over the repository's."""
+    """Copy every staged checkpoint folder (``entries`` under ``stage``) over the repository's, then the
+    staged rows (``--stage`` runs) over the committed ones of the same run."""
     for method, out, _ in entries:
         src = stage / out
         if not (src / "provenance.json").exists():
@@ -119,6 +126,40 @@ def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -
         if not dry:
             shutil.rmtree(out, ignore_errors=True)
             shutil.copytree(stage / out, out, ignore=shutil.ignore_patterns("train_state*"))
+    staged_rows = stage / RUNS_DIR / "mini"
+    for f in sorted(staged_rows.glob("*.jsonl")) if staged_rows.is_dir() else []:
+        print(f"+ install {f} -> {RUNS_DIR / 'mini' / f.name}", flush=True)
+        if not dry:
+            (RUNS_DIR / "mini").mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(f, RUNS_DIR / "mini" / f.name)
+
+
+def run_commands(rev: int, cli: list[str], workers: int,
+                 stage: Path | None) -> list[tuple[str, list[str], Path | None]]:
+    """(label, command, checkpoint folder or None) of every run of a rebuild on revision ``rev``.
+
+    With a ``stage`` the rows go to ``stage/leaderboard/runs`` and a learned method runs its staged
+    checkpoint: the rows are keyed by the weights' hash, not their path, so they stay current once
+    ``--install`` has copied both in. Without one a learned run takes the checkpoint its method ships
+    (or the run's own, a fifth element)."""
+    out_dir = RUNS_DIR if stage is None else stage / RUNS_DIR
+    trained_at = {}
+    for method, out, _ in trained(rev):
+        trained_at.setdefault(method, out)
+    cmds = []
+    for method, split, label, sets, *checkpoint in runs(rev):
+        cmd = [*cli, "run", "--method", method, "--suite", "mini", "--data-revision", str(rev), "--split", split,
+               "--workers", str(workers), "--out", str(out_dir), "--resume", "--quiet"]
+        ck = checkpoint[0] if checkpoint else trained_at.get(method) if stage is not None else None
+        ck_path = None if ck is None else Path(ck) if stage is None else stage / ck
+        if ck_path is not None:
+            cmd += ["--checkpoint", str(ck_path)]
+        for s in sets:
+            cmd += ["--set", s]
+        if label:
+            cmd += ["--label", label]
+        cmds.append((f"run {label or method} {split}", cmd, ck_path))
+    return cmds
 
 
 def expected_seconds(out: str, method: str) -> float:
@@ -189,12 +230,17 @@ def main() -> int:
     ap.add_argument("--only", choices=("data", "train", "runs", "leaderboard"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--train-jobs", type=int, default=1, help="checkpoints trained at once (threads split between them)")
-    ap.add_argument("--stage", type=Path, help="train into this folder instead of the repository (data and train only)")
-    ap.add_argument("--install", type=Path, help="copy a staged set of checkpoints into the repository, then go on")
+    ap.add_argument("--stage", type=Path, help="train and run into this folder instead of the repository "
+                                               "(data, train and runs; the leaderboard after --install)")
+    ap.add_argument("--install", type=Path, help="copy a staged set of checkpoints (and rows) into the repository, "
+                                                 "then go on")
     ap.add_argument("--dry-run", action="store_true")
     a = ap.parse_args()
-    if a.stage and a.only in ("runs", "leaderboard"):
-        raise SystemExit("--stage trains only: install the staged checkpoints (--install DIR) before the runs")
+    if a.stage and a.only == "leaderboard":
+        raise SystemExit("--stage writes nothing in the repository: install the staged set (--install DIR), "
+                         "then build the leaderboard")
+    if a.stage and a.install:
+        raise SystemExit("--stage and --install: stage first, then install (the install goes on in the repository)")
 
     from h2g_bench.data.io import Dataset
     from h2g_bench.synth.suites import GENERATOR_REVISION, ensure_suite, suite_root
@@ -205,7 +251,7 @@ def main() -> int:
         install(a.install.expanduser(), trained(rev), a.dry_run)
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]
     suite = ["--suite", "mini", "--data-revision", str(rev)]
-    steps = [a.only] if a.only else ["data", "train"] if a.stage else ["data", "train", "runs", "leaderboard"]
+    steps = [a.only] if a.only else ["data", "train", "runs"] if a.stage else ["data", "train", "runs", "leaderboard"]
     stage = a.stage.expanduser().resolve() if a.stage else None
     if "data" in steps:
         sh([*cli, "data", "generate", *suite, "--workers", str(a.workers)], a.dry_run, "data generate")
@@ -232,17 +278,15 @@ def main() -> int:
         expected = {Path(out).name: expected_seconds(out, m) for m, out, _x in trained(rev)}
         train_all(jobs, a.train_jobs, a.dry_run, stage, expected)
     if "runs" in steps:
-        for method, split, label, sets, *checkpoint in runs(rev):
-            cmd = [*cli, "run", "--method", method, *suite, "--split", split, "--workers", str(a.workers),
-                   "--out", str(RUNS_DIR), "--resume", "--quiet", *(["--checkpoint", *checkpoint] if checkpoint else [])]
-            for s in sets:
-                cmd += ["--set", s]
-            if label:
-                cmd += ["--label", label]
-            sh(cmd, a.dry_run, f"run {label or method} {split}")
+        for label, cmd, ck in run_commands(rev, cli, a.workers, stage):
+            if stage is not None and ck is not None and not (ck / "provenance.json").exists() and not a.dry_run:
+                print(f"= {label}: its staged checkpoint is not trained yet ({ck}); a later --only runs does it")
+                continue
+            sh(cmd, a.dry_run, label)
         from h2g_bench.run_files import STALE_SUFFIXES
 
-        stale = sorted(f for f in (RUNS_DIR / "mini").iterdir() if f.name.endswith(STALE_SUFFIXES))
+        rows_dir = (RUNS_DIR if stage is None else stage / RUNS_DIR) / "mini"
+        stale = sorted(f for f in rows_dir.iterdir() if f.name.endswith(STALE_SUFFIXES)) if rows_dir.is_dir() else []
         for f in stale:  # set aside by --resume; git keeps them
             print(f"- {f}: rows of other episodes or weights, removed")
             if not a.dry_run:
