@@ -267,6 +267,8 @@ def transform_points(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Apply pose(s) (…, 4, 4) to points (…, N, 3)."""
     T = np.asarray(T, dtype=float)
     p = np.asarray(p, dtype=float)
+    if T.ndim == 2 and p.ndim >= 2:  # one pose (the generator's hot path): the same product and sum, fewer calls
+        return p @ T[:3, :3].T + T[:3, 3]
     return p @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3]
 
 

@@ -14,6 +14,25 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
+try:  # map_coordinates' own C routine, without the wrapper's checks and dispatch (~40 % of a query)
+    from scipy.ndimage import _nd_image
+    from scipy.ndimage._ni_support import _extend_mode_to_code
+
+    _NEAREST = _extend_mode_to_code("nearest")
+except ImportError:  # pragma: no cover - a SciPy that moved them: the public call computes the same
+    _nd_image = None
+
+
+def _interpolate(values: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``ndimage.map_coordinates(values, idx, order=1, mode="nearest")`` for a float grid and (3, n)
+    float64 coordinates: the very routine it calls for order 1 (no spline prefilter, no padding)."""
+    if _nd_image is None or idx.ndim != 2 or idx.shape[1] == 0:
+        return ndimage.map_coordinates(values, idx, order=1, mode="nearest")
+    out = np.empty(idx.shape[1], dtype=values.dtype)
+    _nd_image.geometric_transform(values, None, idx, None, None, out, 1, _NEAREST, 0.0, 0, None, None)
+    return out
+
+
 _SHARED: OrderedDict[tuple, GridSDF] = OrderedDict()
 SHARED_SDFS = 8  # a runner worker plans an object's episodes one after another (the pool's affinity)
 
@@ -46,6 +65,7 @@ class GridSDF:
         # (about 2 % of a profiled generation; the values are the same)
         self.origin = np.array(vg.transform[:3, 3] - pad * self.pitch)
         self.shape = np.array(inside.shape)
+        self._last_cell = (self.shape - 1).astype(np.float64)  # the grid coordinates a query may reach
         outside_d = ndimage.distance_transform_edt(~inside) * pitch
         inside_d = ndimage.distance_transform_edt(inside) * pitch
         # half a voxel shifts the zero crossing onto the surface between voxel centres
@@ -53,9 +73,16 @@ class GridSDF:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, dtype=float)
-        idx = ((p.reshape(-1, 3) - self.origin) / self.pitch).T
-        d = ndimage.map_coordinates(self.values, idx, order=1, mode="nearest")
+        q = (p.reshape(-1, 3) - self.origin) / self.pitch
+        idx = q.T
+        d = _interpolate(self.values, idx)
         # outside the grid: distance to the box plus the boundary value (a lower bound)
+        if len(q) and q.min() >= 0.0 and (q <= self._last_cell).all():
+            # every point inside (nearly every query): the distance added is +0.0 for each, so this is
+            # d + 0.0 in float64, the same bits as below without its clip and norm (half a query's time)
+            out = d.astype(np.float64)
+            out += 0.0
+            return out.reshape(p.shape[:-1])
         clipped = np.clip(idx.T, 0, self.shape - 1)
         extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
         return (d + extra).reshape(p.shape[:-1])

@@ -107,6 +107,9 @@ def close_toward(pose: HandPose, finger: str, c: float) -> np.ndarray:
     return (1 - c) * a + c * b
 
 
+FINGER_MEMO = 512  # one finger's point sets a HandModel keeps (~2 kB each)
+
+
 class HandModel:
     """One demonstrator's hand: skeleton scaled to ``length`` and a fixed surface sampling."""
 
@@ -117,6 +120,10 @@ class HandModel:
         self.scale = self.length / ADULT_REF_LENGTH
         self.side = side
         self.n_points = int(n_points)
+        self._bases = {f: np.array(mcp) * self.scale for f, (mcp, _lengths) in FINGERS.items()}
+        self._bases["thumb"] = np.array(THUMB_CMC) * self.scale
+        for base in self._bases.values():
+            base.flags.writeable = False
         self._build_surface(np.random.default_rng(seed))
 
     # ------------------------------------------------------------------------------ FK
@@ -124,7 +131,7 @@ class HandModel:
         """Per finger (or only one): ([(origin, R, length) per bone], tip), right-hand frame, metres."""
         s = self.scale
         out = {}
-        for f, (mcp, lengths) in FINGERS.items():
+        for f, (_mcp, lengths) in FINGERS.items():
             if only is not None and f != only:
                 continue
             fl, f2, f3, ab = (float(v) for v in pose.angles[f])
@@ -133,7 +140,7 @@ class HandModel:
             f3 = min(max(f3, DIP_FLEX[0]), DIP_FLEX[1])
             ab = min(max(ab, -0.35), 0.35)
             R = rot_z(ab) @ rot_y(fl)
-            p = np.array(mcp) * s
+            p = self._bases[f]  # np.array(mcp) * s, computed once (read-only: a bone origin is shared)
             bones = []
             for L, ang in zip(lengths, (0.0, f2, f3)):
                 if ang:
@@ -146,7 +153,7 @@ class HandModel:
         # thumb: rests pointing radially-distally, rotated toward the palm (opposition)
         t1, t2, t3, _ = (float(v) for v in pose.angles["thumb"])
         R = _THUMB_BASE @ rot_y(min(max(t1, -0.2), 1.3) * 0.9)
-        p = np.array(THUMB_CMC) * s
+        p = self._bases["thumb"]
         bones = []
         for L, ang in zip(THUMB_LENGTHS, (0.0, min(max(t2, -0.2), 1.0), min(max(t3, -0.3), 1.4))):
             if ang:
@@ -170,20 +177,45 @@ class HandModel:
         """Surface points (n_points, 3) in the hand frame (or only those of one finger)."""
         if finger is None:
             return self.joints_and_points(pose)[1]
-        return self.finger_fk(pose, finger)[1]
+        # One finger's points depend on its own four angles only, and the hand placement asks for the
+        # same ones again and again (every placement closes each finger through the same steps from
+        # the same pre-shape): answers are kept per finger, read-only, keyed by the angles' bits.
+        key = np.asarray(pose.angles[finger], dtype=np.float64).tobytes()
+        memo = self._finger_memo.setdefault(finger, {})
+        pts = memo.get(key)
+        if pts is None:
+            pts = self._finger_points(self._chains(pose, only=finger)[finger][0], finger)
+            pts.flags.writeable = False
+            if len(memo) >= FINGER_MEMO:
+                memo.pop(next(iter(memo)))  # the oldest first
+            memo[key] = pts
+        return pts
 
     def finger_fk(self, pose: HandPose, finger: str) -> tuple[np.ndarray, np.ndarray]:
         """One finger's joints (4, 3: the rows :data:`FINGER_JOINTS` of :meth:`joints`) and its surface
         points (those of :meth:`finger_mask`), from that finger's chain alone (the hand fit's hot path)."""
         bones, tip = self._chains(pose, only=finger)[finger]
         J = self._mirror(np.stack([o for o, _R, _L in bones] + [tip]))
-        fi = FINGER_ORDER.index(finger)
-        out = np.empty((self.n_points, 3))
-        for (g, b), idx in self._groups.items():
-            if g == fi:
-                o, R, _L = bones[b]
-                out[idx] = self._local[idx] @ R.T + o
-        return J, self._mirror(out[self._finger_of == fi])
+        return J, self._finger_points(bones, finger)
+
+    def _finger_points(self, bones, finger: str) -> np.ndarray:
+        """The points of :meth:`finger_mask` in its order, each bone's rows placed by the same product
+        as the whole hand's (so the same bits), written straight into the finger's rows: the hand
+        placement asks ~100,000 times per generated object, and a full-hand buffer and its mask cost
+        half of each call."""
+        layout = self._finger_layouts.get(finger)
+        if layout is None:
+            fi = FINGER_ORDER.index(finger)
+            rows = np.flatnonzero(self._finger_of == fi)
+            layout = (len(rows), [(b, np.searchsorted(rows, idx), self._local[idx])
+                                  for (g, b), idx in self._groups.items() if g == fi])
+            self._finger_layouts[finger] = layout
+        n, parts = layout
+        out = np.empty((n, 3))
+        for b, at, local in parts:
+            o, R, _L = bones[b]
+            out[at] = local @ R.T + o
+        return self._mirror(out)
 
     def joints_and_points(self, pose: HandPose, finger: str | None = None, points: bool = True):
         """Both from one forward-kinematics pass (the optimiser's hot path)."""
@@ -253,4 +285,6 @@ class HandModel:
         self._palm_idx = np.flatnonzero(self._finger_of == -1)
         self._groups = {(fi, b): np.flatnonzero((self._finger_of == fi) & (self._bone_of == b))
                         for fi in range(len(FINGER_ORDER)) for b in range(3)}
+        self._finger_layouts: dict[str, tuple[int, list]] = {}  # _finger_points' rows, per finger, on first use
+        self._finger_memo: dict[str, dict[bytes, np.ndarray]] = {}  # points(pose, finger)'s recent answers
 

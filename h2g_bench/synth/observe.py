@@ -17,6 +17,7 @@ Kept apart from ``truth/*``. Magnitudes (reference ``hand-and-perception-facts.m
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -267,9 +268,21 @@ def _front_depth(pixels: np.ndarray, uv: np.ndarray, z: np.ndarray, radius_px: f
         return out
     uv_ok, zo = uv[ok], z[ok]
     hits = cKDTree(uv_ok).query_ball_point(pixels, radius_px)
-    for k, idx in enumerate(hits):
-        if idx:
-            idx = np.asarray(idx)
-            front = idx[zo[idx] <= zo[idx].min() + FRONT_LAYER_M]
-            out[k] = zo[front[np.argmin(np.linalg.norm(uv_ok[front] - pixels[k], axis=1))]]
+    # All pixels at once (a per-pixel loop of small NumPy calls was 9 % of generating an episode), with
+    # each pixel's arithmetic as it was: the nearest depth of its samples (a minimum: exact), the front
+    # layer within FRONT_LAYER_M of it, and of those the first, in the tree's order, projected nearest.
+    lens = np.fromiter(map(len, hits), dtype=np.int64, count=len(hits))
+    if not lens.any():
+        return out
+    flat = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(lens.sum()))
+    has = np.flatnonzero(lens)
+    starts = np.concatenate([[0], np.cumsum(lens[has])[:-1]])
+    group = np.repeat(np.arange(len(has)), lens[has])
+    zf = zo[flat]
+    front = zf <= (np.minimum.reduceat(zf, starts) + FRONT_LAYER_M)[group]
+    dist = np.where(front, np.linalg.norm(uv_ok[flat] - pixels[has[group]], axis=1), np.inf)
+    nearest = dist == np.minimum.reduceat(dist, starts)[group]
+    first = np.flatnonzero(nearest)
+    _, at = np.unique(group[first], return_index=True)  # the first nearest of each pixel
+    out[has] = zf[first[at]]
     return out
