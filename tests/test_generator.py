@@ -104,13 +104,30 @@ def test_oracle_succeeds_on_every_evaluation_episode_of_smoke(smoke):
             assert rec["valid"] and rec["success"]
 
 
+def _run_unit_keeping(unit, cfg, good: set[int], root, monkeypatch, seen: list | None = None) -> dict:
+    """_run_unit where a take is kept exactly when its seed is in ``good`` (and passes the oracle),
+    each take's seed appended to ``seen``."""
+    import h2g_bench.synth.suites as suites
+
+    template = _one_episode(3)
+
+    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
+        if seen is not None:
+            seen.append(seed)
+        if seed not in good:
+            raise Rejected("no reachable flip motion")
+        return template
+
+    monkeypatch.setattr(suites, "generate_episode", fake_generate)
+    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
+    return suites._run_unit((unit, str(root), cfg.to_json()))
+
+
 def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, monkeypatch):
     """Evaluation splits have fixed sizes: a case still empty after the standard budget is recorded
     again (later attempt numbers) on the object already chosen; a training slot is simply left out."""
-    import h2g_bench.synth.suites as suites
-    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit, _run_unit
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit
 
-    template = _one_episode(3)
     cfg = GeneratorConfig(max_attempts_per_episode=2, eval_extra_attempts=3)
     demo = Demonstrator("D01", "adult_male", 0.19)
     ev, tr = EpisodeSlot("test", demo, "exo_topdown", True), EpisodeSlot("train", demo, "exo_topdown", False)
@@ -118,16 +135,7 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
     # slots 0–3 succeed at once, slot 4 (evaluation) only on its 4th take, slot 5 (training) never
     good = {derive_seed(unit.seed, 0, i, 0) for i in range(4)} | {derive_seed(unit.seed, 0, 4, 3)}
     seen = []
-
-    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
-        seen.append(seed)
-        if seed not in good:
-            raise Rejected("no reachable flip motion")
-        return template
-
-    monkeypatch.setattr(suites, "generate_episode", fake_generate)
-    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
-    rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
+    rec = _run_unit_keeping(unit, cfg, good, tmp_path, monkeypatch, seen)
     assert [r["episode_id"] for r in rec["rows"]] == [f"test-000-{i:02d}" for i in range(5)]
     assert [r["attempt"] for r in rec["rows"]] == [0, 0, 0, 0, 3]
     assert "object replaced" not in rec["rejected"]
@@ -139,25 +147,15 @@ def test_an_empty_evaluation_slot_gets_more_takes_on_the_same_object(tmp_path, m
 def test_a_replaced_object_leaves_no_episode_files_outside_the_manifest(tmp_path, monkeypatch):
     """An object that fills too few slots is replaced, and the next one rewrites the slots it fills;
     the episode files of the slots only the first one filled are removed, not left unlisted."""
-    import h2g_bench.synth.suites as suites
-    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit, _run_unit
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit
 
-    template = _one_episode(3)
     cfg = GeneratorConfig(max_attempts_per_episode=1)
     demo = Demonstrator("D01", "adult_male", 0.19)
     tr = EpisodeSlot("train", demo, "exo_topdown", False)
     unit = ObjectUnit("train-000", "necessities", 11, (tr, tr, tr))
     # the first object fills slot 0 only (replaced: 2 of 3 missing), the second slots 1 and 2
     good = {derive_seed(unit.seed, 0, 0, 0), derive_seed(unit.seed, 1, 1, 0), derive_seed(unit.seed, 1, 2, 0)}
-
-    def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
-        if seed not in good:
-            raise Rejected("no reachable flip motion")
-        return template
-
-    monkeypatch.setattr(suites, "generate_episode", fake_generate)
-    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
-    rec = _run_unit((unit, str(tmp_path), cfg.to_json()))
+    rec = _run_unit_keeping(unit, cfg, good, tmp_path, monkeypatch)
     assert rec["rejected"]["object replaced"] == 1
     assert [r["episode_id"] for r in rec["rows"]] == ["train-000-01", "train-000-02"]
     on_disk = sorted(p.relative_to(tmp_path).as_posix() for p in (tmp_path / "episodes").iterdir())
