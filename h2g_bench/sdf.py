@@ -74,8 +74,7 @@ class GridSDF:
     def __call__(self, points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, dtype=float)
         q = (p.reshape(-1, 3) - self.origin) / self.pitch
-        idx = q.T
-        d = _interpolate(self.values, idx)
+        d = _interpolate(self.values, q.T)
         # outside the grid: distance to the box plus the boundary value (a lower bound)
         if len(q) and q.min() >= 0.0 and (q <= self._last_cell).all():
             # every point inside (nearly every query): the distance added is +0.0 for each, so this is
@@ -83,8 +82,8 @@ class GridSDF:
             out = d.astype(np.float64)
             out += 0.0
             return out.reshape(p.shape[:-1])
-        clipped = np.clip(idx.T, 0, self.shape - 1)
-        extra = np.linalg.norm((idx.T - clipped) * self.pitch, axis=1)
+        clipped = np.clip(q, 0, self.shape - 1)
+        extra = np.linalg.norm((q - clipped) * self.pitch, axis=1)
         return (d + extra).reshape(p.shape[:-1])
 
     def gradient(self, points: np.ndarray) -> np.ndarray:

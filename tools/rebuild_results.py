@@ -134,6 +134,11 @@ def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -
             shutil.copyfile(f, RUNS_DIR / "mini" / f.name)
 
 
+def suite_args(rev: int) -> list[str]:
+    """The suite every step of a rebuild on revision ``rev`` works on."""
+    return ["--suite", "mini", "--data-revision", str(rev)]
+
+
 def run_commands(rev: int, cli: list[str], workers: int,
                  stage: Path | None) -> list[tuple[str, list[str], Path | None]]:
     """(label, command, checkpoint folder or None) of every run of a rebuild on revision ``rev``.
@@ -148,10 +153,10 @@ def run_commands(rev: int, cli: list[str], workers: int,
         trained_at.setdefault(method, out)
     cmds = []
     for method, split, label, sets, *checkpoint in runs(rev):
-        cmd = [*cli, "run", "--method", method, "--suite", "mini", "--data-revision", str(rev), "--split", split,
+        cmd = [*cli, "run", "--method", method, *suite_args(rev), "--split", split,
                "--workers", str(workers), "--out", str(out_dir), "--resume", "--quiet"]
-        ck = checkpoint[0] if checkpoint else trained_at.get(method) if stage is not None else None
-        ck_path = None if ck is None else Path(ck) if stage is None else stage / ck
+        ck = checkpoint[0] if checkpoint else (trained_at.get(method) if stage is not None else None)
+        ck_path = None if ck is None else (stage or Path()) / ck
         if ck_path is not None:
             cmd += ["--checkpoint", str(ck_path)]
         for s in sets:
@@ -250,7 +255,7 @@ def main() -> int:
     if a.install:
         install(a.install.expanduser(), trained(rev), a.dry_run)
     cli = [str(Path(sys.executable).with_name("h2g-bench"))]
-    suite = ["--suite", "mini", "--data-revision", str(rev)]
+    suite = suite_args(rev)
     steps = [a.only] if a.only else ["data", "train", "runs"] if a.stage else ["data", "train", "runs", "leaderboard"]
     stage = a.stage.expanduser().resolve() if a.stage else None
     if "data" in steps:

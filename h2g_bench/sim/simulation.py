@@ -145,8 +145,8 @@ class Simulation:
         return float(2.0 * self.data.qpos[self.finger_adr[arm]] - 0.0031)
 
     def tcp_pose(self, arm: str) -> np.ndarray:
-        sid = self.tcp_site[arm]
-        return _pose(self.data.site_xmat[sid], self.data.site_xpos[sid])
+        pos, mat = self.tcp_frame(arm)
+        return _pose(mat, pos)
 
     def tcp_frame(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         """The TCP's position and row-major rotation 9-vector: views of the physics' arrays, valid until
@@ -160,8 +160,8 @@ class Simulation:
         return self.data.xpos[b], self.data.xmat[b]
 
     def object_pose(self) -> np.ndarray:
-        b = self.obj_body
-        return _pose(self.data.xmat[b], self.data.xpos[b])
+        pos, mat = self.object_frame()
+        return _pose(mat, pos)
 
     def object_in_contact_with_fingers(self, arm: str) -> int:
         """How many of ``arm``'s two finger pads touch the object (0, 1 or 2)."""
