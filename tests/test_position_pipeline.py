@@ -4,12 +4,14 @@ constraint on a constructed case."""
 import numpy as np
 import trimesh
 
+import h2g_bench.methods.common.position as position
 from h2g_bench.geometry import make_pose, random_rotation, transform_points
 from h2g_bench.grasping import gripper_points
 from h2g_bench.grippers import G1
 from h2g_bench.methods.common.position import (
     contact_centres,
     contact_vertices,
+    finalize_plan,
     grasp_objective,
     optimize_grasp_position,
     optimize_ik_feasibility,
@@ -69,6 +71,43 @@ def test_ik_feasibility_moves_only_unreachable_frames_and_respects_limits():
     assert res.moved[3] and res.reachable[3]
     assert res.poses[3][2, 3] < 1.6
     assert np.all(res.q >= kin.lower - 1e-9) and np.all(res.q <= kin.upper + 1e-9)
+
+
+def test_a_stalled_ik_solve_ends_early_and_a_converging_one_is_untouched():
+    kin = arm_kinematics("left")
+    near = make_pose(R_DOWN, [0.45, 0.15, 0.82])
+    full, early = kin.ik(near, restarts=0), kin.ik(near, restarts=0, stall_iters=10)
+    assert full.success and np.array_equal(full.q, early.q) and full.iterations == early.iterations
+    far = make_pose(R_DOWN, [0.45, 0.15, 1.60])
+    full, early = kin.ik(far, restarts=0), kin.ik(far, restarts=0, stall_iters=10)
+    assert not full.success and not early.success
+    assert full.iterations == 150 and early.iterations < 50
+    assert early.pos_err < full.pos_err * 1.1  # it stopped where the error had stopped falling
+
+
+def test_the_pipeline_early_stop_reaches_every_ik_solve_of_a_plan(monkeypatch):
+    """IK_STALL_ITERS is what every solve of finalize_plan (the arm choice's checks and Eq. 5's) runs
+    with, and 0 by default; the frames reachable without it stay as they were."""
+    poses = np.stack([*(make_pose(R_DOWN, [0.45, 0.15, 0.80 + 0.01 * i]) for i in range(4)),
+                      make_pose(R_DOWN, [0.45, 0.15, 1.60])])
+    seen = []
+    solve = type(arm_kinematics("left")).ik
+
+    def recording(self, *args, **kwargs):
+        seen.append(kwargs.get("stall_iters", 0))
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(type(arm_kinematics("left")), "ik", recording)
+    ts = np.linspace(0.0, 1.0, len(poses))
+    plain = finalize_plan(poses, ts, np.random.default_rng(0))
+    assert seen and set(seen) == {0}
+    seen.clear()
+    monkeypatch.setattr(position, "IK_STALL_ITERS", 10)
+    early = finalize_plan(poses, ts, np.random.default_rng(0))
+    assert seen and set(seen) == {10}
+    assert early.arm == plain.arm
+    np.testing.assert_array_equal(early.poses[:4], plain.poses[:4])
+    assert early.poses[4][2, 3] < 1.6  # the frame out of reach is still moved toward the arm
 
 
 def test_contact_centre_follows_the_contact_vertices():

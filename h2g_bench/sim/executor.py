@@ -73,12 +73,13 @@ def flipped(plan: GripperPlan) -> GripperPlan:
 
 
 def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None,
-               arms: tuple[str, ...] = ARMS) -> tuple[str, bool, dict]:
+               arms: tuple[str, ...] = ARMS, stall_iters: int = 0) -> tuple[str, bool, dict]:
     """The arm and grasp symmetry (as planned, or turned 180° about the approach) that IK follows best.
 
     Fewest failed checkpoints first, then the plan as given over its flip, then the smallest summed
     error; the symmetric variant matters because the wrist roll limits (±165°) can make one of the
-    two much easier to follow.
+    two much easier to follow. ``stall_iters`` ends each check's solve once it stalls
+    (:meth:`ArmKinematics.ik`); the executor's own choice runs every solve out (0).
     """
     rng = rng or np.random.default_rng(0)
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
@@ -93,7 +94,7 @@ def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator |
             q = None
             fails, err = 0, 0.0
             for T in checks:
-                r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng)
+                r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, stall_iters=stall_iters)
                 fails += int(not r.success)
                 err += r.pos_err + 0.1 * r.rot_err
                 q = r.q

@@ -167,10 +167,21 @@ def _ik_loss(kin, T: np.ndarray, q: np.ndarray, lam_ori: float = 0.1) -> float:
     return float(pos + lam_ori * ori + viol)
 
 
+# The position pipeline's IK solves (the arm choice's checks and Eq. 5's) end once they stall
+# (ArmKinematics.ik's stall_iters; 0: run to max_iters). Off: the committed rows were computed without
+# it. See docs/results.md for what it changes.
+IK_STALL_ITERS = 0
+
+
 def optimize_ik_feasibility(poses: np.ndarray, arm: str, lam_reg: float = 0.01, lam_ori: float = 0.1,
-                            steps: int = 11, rng: np.random.Generator | None = None) -> IKOptResult:
+                            steps: int = 11, rng: np.random.Generator | None = None,
+                            stall_iters: int | None = None) -> IKOptResult:
     """Eq. 5 frame by frame (warm-started): reachable frames stay; an unreachable frame moves along
-    the geodesic toward FK(IK(â)) to the α ∈ [0, 1] minimising L_ik(a) + λ_reg‖a − â‖²."""
+    the geodesic toward FK(IK(â)) to the α ∈ [0, 1] minimising L_ik(a) + λ_reg‖a − â‖².
+
+    ``stall_iters`` (default :data:`IK_STALL_ITERS`) ends each IK solve once it stalls: the line search
+    solves 11 poses per frame out of reach, and on those the solver otherwise runs to its last iteration."""
+    stall = IK_STALL_ITERS if stall_iters is None else stall_iters
     kin = arm_kinematics(arm)
     rng = rng or np.random.default_rng(0)
     out = np.array(poses, dtype=float, copy=True)
@@ -179,7 +190,7 @@ def optimize_ik_feasibility(poses: np.ndarray, arm: str, lam_reg: float = 0.01, 
     moved = np.zeros(len(out), dtype=bool)
     q = None
     for i, A in enumerate(out):
-        r = kin.ik(A, q, restarts=4 if q is None else 1, rng=rng)
+        r = kin.ik(A, q, restarts=4 if q is None else 1, rng=rng, stall_iters=stall)
         if not r.success:
             F = kin.fk(r.q)
             dp = F[:3, 3] - A[:3, 3]
@@ -187,7 +198,7 @@ def optimize_ik_feasibility(poses: np.ndarray, arm: str, lam_reg: float = 0.01, 
             best = (np.inf, A, r)
             for a in np.linspace(0.0, 1.0, steps):
                 Ta = make_pose(A[:3, :3] @ axis_angle_to_matrix(a * dr), A[:3, 3] + a * dp)
-                ra = kin.ik(Ta, r.q, restarts=0, max_iters=80)
+                ra = kin.ik(Ta, r.q, restarts=0, max_iters=80, stall_iters=stall)
                 reg = np.sum((a * dp) ** 2) + lam_ori * np.sum((a * dr) ** 2)
                 loss = _ik_loss(kin, Ta, ra.q, lam_ori) + lam_reg * reg
                 if loss < best[0]:
@@ -236,7 +247,7 @@ def finalize_plan(poses: np.ndarray, timestamps: np.ndarray, rng: np.random.Gene
     from h2g_bench.sim.executor import choose_arm, flipped
 
     plan = GripperPlan(poses=poses, timestamps=timestamps, arm="auto", grasp_pose=poses[0])
-    arm, flip, _ = choose_arm(plan, rng=rng)
+    arm, flip, _ = choose_arm(plan, rng=rng, stall_iters=IK_STALL_ITERS)
     if flip:
         plan = flipped(plan)
     ik = optimize_ik_feasibility(plan.poses, arm, rng=rng)
