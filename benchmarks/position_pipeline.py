@@ -4,7 +4,7 @@ item 4). Prints a table; not a test.
 A method is run on the first ``--limit`` test episodes with every call of
 :func:`~h2g_bench.methods.common.position.finalize_plan` recorded (its poses, timestamps and a copy of the
 generator it was given). Each recorded call is then replayed ``--repeats`` times with the early stop off
-(``stall_iters=0``, the default) and at ``--stall``, the two settings alternating so that drift in the
+(``stall_iters=0``; the calls are recorded so) and at ``--stall``, the two settings alternating so that drift in the
 machine's speed lands on both. The table gives seconds per plan and how many plans the early stop moved
 (largest change of a TCP position); the replay at 0 must give the recorded plan, bit for bit.
 
@@ -53,20 +53,24 @@ def record(method: str, checkpoint: str | None, settings: dict, suite: str, revi
             mod.finalize_plan = recording
     m = make_method(method, checkpoint, **settings)
     ds = Dataset(ensure_suite(suite, revision=revision))
-    for eid in ds.episode_ids("test", include_flagged=False)[:limit]:
-        m.plan(ds.demo(eid), rng=np.random.default_rng(0))
+    default, position.IK_STALL_ITERS = position.IK_STALL_ITERS, 0
+    try:
+        for eid in ds.episode_ids("test", include_flagged=False)[:limit]:
+            m.plan(ds.demo(eid), rng=np.random.default_rng(0))
+    finally:
+        position.IK_STALL_ITERS = default
     return calls
 
 
 def replay(call: tuple, stall: int) -> tuple[float, np.ndarray]:
     poses, ts, state, info, _ = call
-    position.IK_STALL_ITERS = stall
+    default, position.IK_STALL_ITERS = position.IK_STALL_ITERS, stall
     try:
         t = time.perf_counter()
         plan = position.finalize_plan(poses, ts, copy.deepcopy(state), info)
         return time.perf_counter() - t, plan.poses
     finally:
-        position.IK_STALL_ITERS = 0
+        position.IK_STALL_ITERS = default
 
 
 def main() -> None:

@@ -87,7 +87,7 @@ def test_a_stalled_ik_solve_ends_early_and_a_converging_one_is_untouched():
 
 def test_the_pipeline_early_stop_reaches_every_ik_solve_of_a_plan(monkeypatch):
     """IK_STALL_ITERS is what every solve of finalize_plan (the arm choice's checks and Eq. 5's) runs
-    with, and 0 by default; the frames reachable without it stay as they were."""
+    with; the frames reachable without the early stop stay as they were."""
     poses = np.stack([*(make_pose(R_DOWN, [0.45, 0.15, 0.80 + 0.01 * i]) for i in range(4)),
                       make_pose(R_DOWN, [0.45, 0.15, 1.60])])
     seen = []
@@ -99,6 +99,7 @@ def test_the_pipeline_early_stop_reaches_every_ik_solve_of_a_plan(monkeypatch):
 
     monkeypatch.setattr(type(arm_kinematics("left")), "ik", recording)
     ts = np.linspace(0.0, 1.0, len(poses))
+    monkeypatch.setattr(position, "IK_STALL_ITERS", 0)
     plain = finalize_plan(poses, ts, np.random.default_rng(0))
     assert seen and set(seen) == {0}
     seen.clear()
