@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from pack_counts import MINI_PACK_COUNTS, MINI_PACK_VIEWPOINTS
 
 from h2g_bench import comparisons as C
 from h2g_bench.comparisons import Arm, Claim, Comparison
@@ -361,6 +362,7 @@ def test_committed_rows_pair_every_test_episode():
     from committed_runs import pending
 
     from h2g_bench.leaderboard import load_rows
+    from h2g_bench.synth.suites import GENERATOR_REVISION
 
     comp = C.compare(load_rows(runs), "mini", n_boot=100)
     missing = comp.apply(lambda r: pending(r["method_a"], r["split"]) or pending(r["method_b"], r["split"]), axis=1)
@@ -368,7 +370,7 @@ def test_committed_rows_pair_every_test_episode():
     comp = comp[~missing]
     test = comp[comp["split"] == "test"]
     assert len(test) == 13 - int(missing.sum()) and (test["n_unpaired"] == 0).all()
-    assert (test["n_paired"] == 179).all()  # the default suite's 179 test cases (revision 4)
+    assert (test["n_paired"] == MINI_PACK_COUNTS[GENERATOR_REVISION]["test"]).all()  # the default suite's
     assert "not run" not in set(comp["verdict"])
     vp = comp.loc[comp["split"] == "viewpoint", ["n_a", "n_b"]]
-    assert vp.isin([19, 20]).all().all()  # 19 / 19 / 20 / 20 cases per viewpoint (revision 4)
+    assert vp.isin(MINI_PACK_VIEWPOINTS[GENERATOR_REVISION]).all().all()  # the cases of each viewpoint

@@ -8,6 +8,7 @@ import json
 import shutil
 
 import pytest
+from pack_counts import MINI_PACK_COUNTS
 from platform_goldens import expect_exact
 
 from h2g_bench.data.io import Dataset
@@ -180,12 +181,6 @@ def test_by_default_a_suite_generated_here_is_evaluated_on_the_committed_splits(
     assert ensure_suite("smoke", workers=1, progress=False) == smoke_generated  # training: the suite as generated
     assert ensure_suite("smoke", workers=1, progress=False, split="train") == smoke_generated
 
-
-# Each listed revision's mini pack: its case counts. Empty cases are objects that could not perform their
-# cases' motions in any of the 60 takes, left empty rather than filled with another motion (docs/data.md):
-# revision 4 test-001 (1 of 8) and test-024 (5 of 8); revision 5 the same two and test-032 (6 of 7).
-MINI_PACK_COUNTS = {4: {"test": 179, "hand-scale": 35, "viewpoint": 78},
-                    5: {"test": 180, "hand-scale": 35, "viewpoint": 76}}
 
 
 @pytest.mark.parametrize("revision", sorted(MINI_PACK_COUNTS))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pack_counts import MINI_PACK_COUNTS, MINI_PACK_VIEWPOINTS, PAPER_COUNTS
 
 from h2g_bench.data.io import Dataset
 from h2g_bench.synth.suites import suite_root
@@ -74,19 +75,18 @@ def test_shipped_cosmoh2g_plans_every_test_episode_of_mini(mini):
 
 
 def test_mini_evaluation_splits_have_the_papers_sizes(mini):
-    """186 test cases over 40 objects, 36 hand-scale cases by 10 demonstrators, 20 per viewpoint (on
-    revision 4 with the 10 cases no take could fill left empty: 179 / 35 / 78, docs/data.md)."""
+    """186 test cases over 40 objects, 36 hand-scale cases by 10 demonstrators, 20 per viewpoint (from
+    revision 4 on with the cases no take could fill left empty: tests/pack_counts.py, docs/data.md)."""
     rows = list(mini.rows.values())
     count = {s: sum(r["split"] == s for r in rows) for s in ("test", "hand-scale", "viewpoint")}
-    rev4 = mini.meta["generator"]["revision"] >= 4
-    assert count == ({"test": 179, "hand-scale": 35, "viewpoint": 78} if rev4 else
-                     {"test": 186, "hand-scale": 36, "viewpoint": 80})
+    rev = mini.meta["generator"]["revision"]
+    assert count == MINI_PACK_COUNTS.get(rev, PAPER_COUNTS)
     assert len({r["demonstrator_id"] for r in rows if r["split"] == "hand-scale"}) == 10
     per_vp = {}
     for r in rows:
         if r["split"] == "viewpoint":
             per_vp[r["viewpoint"]] = per_vp.get(r["viewpoint"], 0) + 1
-    assert sorted(per_vp.values()) == ([19, 19, 20, 20] if rev4 else [20, 20, 20, 20])
+    assert sorted(per_vp.values()) == MINI_PACK_VIEWPOINTS.get(rev, [20, 20, 20, 20])
 
 
 def test_committed_rows_and_shipped_checkpoints_belong_to_this_mini(mini):
