@@ -31,9 +31,10 @@ from h2g_bench.data.schema import DatasetError
 EVAL_SPLITS = ("test", "hand-scale", "viewpoint")
 # Expected content hash of every committed pack (its folder name → hash).
 PACK_HASHES: dict[str, str] = {
-    # the smoke suite's (tests and quick trials), on revisions 3 and 4
+    # the smoke suite's (tests and quick trials), on revisions 3, 4 and 5
     "smoke-g3-seed0": "02c8f5c6c7a551955a9cb638f01e19c7b34d5dab38dfc0a4a5b47fc264013be1",
     "smoke-g4-seed0": "437032101bbbdeaf3da5d01ded2e12d7ddd03915b16cfa7ebfd542157c636ea6",
+    "smoke-g5-seed0": "27cd39bf2343d6fc398513fbb9393ea05257afba4167b1b716ca839e9d86b95f",
     # the default suite's, revision 4 (its evaluation splits: 302 cases)
     "mini-g4-seed0": "2661943b197ba50157af4d8b28c8576dd6ed48310e27cbd9f535f28e41b8d33f",
     # revision 5 (listed 2026-12-21; served with --data-revision 5, the default's after its rebuild)
