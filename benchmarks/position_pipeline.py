@@ -18,9 +18,11 @@ import h2g_bench  # noqa: F401  (first: it pins the reference SIMD kernels befor
 
 # isort: split
 import argparse
+import contextlib
 import copy
 import importlib
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -33,6 +35,16 @@ from h2g_bench.synth.suites import ensure_suite
 # the modules that call finalize_plan by the name they imported
 CALLERS = ("h2g_bench.learning.sequence_method", "h2g_bench.methods.computed", "h2g_bench.methods.mimicfunc",
            "h2g_bench.methods.flowaction3d")
+
+
+@contextlib.contextmanager
+def stall_set(stall: int) -> Iterator[None]:
+    """The pipeline's early stop at ``stall`` inside the block, restored after."""
+    default, position.IK_STALL_ITERS = position.IK_STALL_ITERS, stall
+    try:
+        yield
+    finally:
+        position.IK_STALL_ITERS = default
 
 
 def record(method: str, checkpoint: str | None, settings: dict, suite: str, revision: int | None,
@@ -53,24 +65,18 @@ def record(method: str, checkpoint: str | None, settings: dict, suite: str, revi
             mod.finalize_plan = recording
     m = make_method(method, checkpoint, **settings)
     ds = Dataset(ensure_suite(suite, revision=revision))
-    default, position.IK_STALL_ITERS = position.IK_STALL_ITERS, 0
-    try:
+    with stall_set(0):
         for eid in ds.episode_ids("test", include_flagged=False)[:limit]:
             m.plan(ds.demo(eid), rng=np.random.default_rng(0))
-    finally:
-        position.IK_STALL_ITERS = default
     return calls
 
 
 def replay(call: tuple, stall: int) -> tuple[float, np.ndarray]:
     poses, ts, state, info, _ = call
-    default, position.IK_STALL_ITERS = position.IK_STALL_ITERS, stall
-    try:
+    with stall_set(stall):
         t = time.perf_counter()
         plan = position.finalize_plan(poses, ts, copy.deepcopy(state), info)
         return time.perf_counter() - t, plan.poses
-    finally:
-        position.IK_STALL_ITERS = default
 
 
 def main() -> None:
