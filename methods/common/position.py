@@ -172,7 +172,7 @@ def _ik_loss(kin, T: np.ndarray, q: np.ndarray, lam_ori: float = 0.1) -> float:
 # cases it left SR where it was (computed 47.8 % both ways, DDIM-10 CosmoH2G +0.6 points) and cut
 # finalize_plan from 0.35 s to 0.06 s per plan (docs/results.md). The revision-5 rebuild's staged rows
 # are computed with 10, and its install sets 10; until then 0, which the committed rows were computed with.
-IK_STALL_ITERS = 0
+IK_STALL_ITERS = 10
 
 
 def optimize_ik_feasibility(poses: np.ndarray, arm: str, lam_reg: float = 0.01, lam_ori: float = 0.1,
