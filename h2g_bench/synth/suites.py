@@ -118,7 +118,7 @@ REVISIONS: dict[int, GeneratorConfig] = {
 # revision 4 has, measured on the whole of `mini` (docs/data.md, "Revision 5"): the centre bound 6.5 mm
 # (at 7 mm pair similarity fell to 0.9548 / 0.9546; the paper has 0.957 / 0.958) and every standard take
 # of a training slot asking for its motion (slot_motion_takes=6: at 4, 29.3 % of training episodes were
-# flips, under issue 19's 30 %). Listed 2026-12-21; the default once every result is rebuilt on it.
+# flips, under issue 19's 30 %). Listed 2026-12-21; the default since its rebuild (every checkpoint and row).
 REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=True, ik_stall_iters=10,
                        max_centre_offset=0.0065, slot_motion_takes=6)
 # Draft revisions: under construction, opt-in with --data-revision, never the default. A draft's
@@ -126,7 +126,7 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # never reused) and no result on a draft is comparable across commits. Revisions 4 and 5 were drafts
 # until their presets were final (2026-12-18, 2026-12-21).
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
-GENERATOR_REVISION = 4  # the default revision: the one the shipped checkpoints and committed rows used
+GENERATOR_REVISION = 5  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
 TEST_OBJECTS = 40

@@ -170,8 +170,8 @@ def _ik_loss(kin, T: np.ndarray, q: np.ndarray, lam_ori: float = 0.1) -> float:
 # The position pipeline's IK solves (the arm choice's checks and Eq. 5's) end once they stall
 # (ArmKinematics.ik's stall_iters; 0: run every solve to max_iters). On revision 5's 180 `mini` test
 # cases it left SR where it was (computed 47.8 % both ways, DDIM-10 CosmoH2G +0.6 points) and cut
-# finalize_plan from 0.35 s to 0.06 s per plan (docs/results.md). The revision-5 rebuild's staged rows
-# are computed with 10, and its install sets 10; until then 0, which the committed rows were computed with.
+# finalize_plan from 0.35 s to 0.06 s per plan (docs/results.md). On since the revision-5 rebuild, whose
+# rows are computed with it; the revision-4 rows (in git history) were computed with 0.
 IK_STALL_ITERS = 10
 
 
