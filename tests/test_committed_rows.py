@@ -1,6 +1,6 @@
 """The committed result rows are what today's code computes on the data they name (issue 18).
 
-The rows score the default suite's committed evaluation pack (``data/eval/mini-g4-seed0``, on every
+The rows score the default suite's committed evaluation pack (``data/eval/mini-g5-seed0``, on every
 machine, CI's fresh clone included): every row's ``episode_sha256`` is the pack's file, and the rows of
 two of its objects (:data:`SAMPLE_OBJECTS`, episodes in all three evaluation splits) are re-executed.
 """

@@ -1,7 +1,7 @@
 """Checks on the default `mini` suite itself. Generating it takes ~36 min on 2 cores, so these run
 only where it already exists (the user cache, or $H2G_BENCH_MINI_DATASET); elsewhere they skip.
 What must hold on every machine — committed rows tied to real `mini` files and re-executed — is in
-tests/test_committed_rows.py, on two objects of the committed evaluation pack (data/eval/mini-g4-seed0)."""
+tests/test_committed_rows.py, on two objects of the committed evaluation pack (data/eval/mini-g5-seed0)."""
 
 import os
 from pathlib import Path
@@ -33,7 +33,7 @@ def mini():
 @pytest.mark.slow
 def test_oracle_succeeds_on_every_test_episode_of_mini(mini):
     """The test split's definition: the paired UMI replay succeeds on the simulated robot, replayed as
-    the generator validated it (revision 4: as a default oracle run executes it, with the run's executor
+    the generator validated it (revision 4 on: as a default oracle run executes it, with the run's executor
     seed; replayed with executor seed 0 instead, test-005-03 fails)."""
     from h2g_bench.synth.suites import oracle_replay
 
@@ -52,8 +52,8 @@ def test_mini_splits_are_by_object_and_categories_match(mini):
     rows = list(mini.rows.values())
     objs = {s: {r["object_id"] for r in rows if r["split"] == s} for s in mini.splits()}
     assert not (objs["train"] | objs["val"]) & (objs["test"] | objs["hand-scale"] | objs["viewpoint"])
-    # 40 test objects; revision 4 leaves a case empty when its object cannot perform the motion, and
-    # test-001 kept none of its 8 (docs/data.md), so 39 carry test cases there
+    # 40 test objects; revision 4 on leaves a case empty when its object cannot perform the motion, and
+    # test-001 keeps none of its 8 test cases on revisions 4 and 5 (docs/data.md), so 39 carry test cases there
     assert len(objs["test"]) == (39 if mini.meta["generator"]["revision"] >= 4 else 40)
     sims = np.array([float(r["pair_similarity"]) for r in rows])
     assert sims.min() >= 0.9
