@@ -19,7 +19,12 @@ def assert_spans_the_demonstration(plan: GripperPlan, episode) -> None:
 def contact_offsets(plan: GripperPlan, episode) -> tuple[float, float]:
     """Distances (m) of the planned grasp and the last planned pose to the true hand contact centre
     at the demonstrated grasp and release frames (``truth/``, which the method never sees)."""
+    return pose_contact_offsets(plan.grasp_pose, plan.poses[-1], episode)
+
+
+def pose_contact_offsets(grasp: np.ndarray, release: np.ndarray, episode) -> tuple[float, float]:
+    """:func:`contact_offsets` for two 4x4 TCP poses (e.g. a plan's before the IK step moved them)."""
     g0, g1 = episode.attrs["hand_grasp_index"], episode.attrs["hand_release_index"]
     centre = episode.truth["hand_contact_centre"]
-    return (float(np.linalg.norm(plan.grasp_pose[:3, 3] - centre[g0])),
-            float(np.linalg.norm(plan.poses[-1][:3, 3] - centre[g1])))
+    return (float(np.linalg.norm(grasp[:3, 3] - centre[g0])),
+            float(np.linalg.norm(release[:3, 3] - centre[g1])))

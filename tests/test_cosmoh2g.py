@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from plan_checks import assert_spans_the_demonstration
+from plan_checks import assert_spans_the_demonstration, pose_contact_offsets
 
 from h2g_bench.geometry import tcp_to_keypoints
 from h2g_bench.learning.samples import demo_inputs, gripper_targets
@@ -204,10 +204,7 @@ def test_plans_follow_the_demonstrated_contact_and_are_reproducible(tiny_checkpo
         p = m.plan(demo, rng=np.random.default_rng(1), sampler=sampler, steps=20).validate()
         before, eq5 = seen[-1]
         assert_spans_the_demonstration(p, ep)
-        centre = ep.truth["hand_contact_centre"]
-        g0, g1 = ep.attrs["hand_grasp_index"], ep.attrs["hand_release_index"]
-        grasp = np.linalg.norm(before[0][:3, 3] - centre[g0])
-        release = np.linalg.norm(before[-1][:3, 3] - centre[g1])
+        grasp, release = pose_contact_offsets(before[0], before[-1], ep)
         assert grasp < 0.045 and release < 0.078, (eid, grasp, release)
         releases.append(release)
         assert np.allclose(p.poses[~eq5.moved], before[~eq5.moved], atol=1e-9), eid
