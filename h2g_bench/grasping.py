@@ -20,6 +20,7 @@ import trimesh
 
 from h2g_bench.geometry import make_pose, normalize, transform_points
 from h2g_bench.grippers import G1, UMI, ParallelGripper
+from h2g_bench.raycast import intersects_location
 from h2g_bench.sdf import GridSDF
 from h2g_bench.sim.scene_constants import TABLE_TOP_Z
 
@@ -68,7 +69,7 @@ def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_point
     pts, face = trimesh.sample.sample_surface(mesh, n_points, seed=int(rng.integers(2**31)))
     normals = mesh.face_normals[face]
     origins = pts - 1e-4 * normals
-    locs, ray_idx, tri = mesh.ray.intersects_location(origins, -normals, multiple_hits=False)
+    locs, ray_idx, tri = intersects_location(mesh, origins, -normals, multiple_hits=False)
     out: list[Grasp] = []
     for loc, i, t in zip(locs, ray_idx, tri):
         p1, n1 = pts[i], normals[i]
@@ -202,7 +203,7 @@ def snap_grasp_to_contact(mesh: trimesh.Trimesh, sdf: GridSDF, grasp: Grasp, tar
         shift *= 0.015 / np.linalg.norm(shift)
     for frac in (1.0, 0.6, 0.3):
         c = T[:3, 3] + frac * shift
-        locs, _, tri = mesh.ray.intersects_location(np.stack([c, c]), np.stack([-x, x]), multiple_hits=True)
+        locs, _, tri = intersects_location(mesh, np.stack([c, c]), np.stack([-x, x]), multiple_hits=True)
         if len(locs) < 2:
             continue
         s = (locs - c) @ x

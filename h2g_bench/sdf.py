@@ -76,14 +76,15 @@ class GridSDF:
         q = (p.reshape(-1, 3) - self.origin) / self.pitch
         d = _interpolate(self.values, q.T)
         # outside the grid: distance to the box plus the boundary value (a lower bound)
-        if len(q) and q.min() >= 0.0 and (q <= self._last_cell).all():
-            # every point inside (nearly every query): the distance added is +0.0 for each, so this is
-            # d + 0.0 in float64, the same bits as below without its clip and norm (half a query's time)
+        clipped = np.minimum(np.maximum(q, 0.0), self._last_cell)  # np.clip's arithmetic, without its wrapper
+        if (clipped == q).all():
+            # every point inside: the distance added is +0.0 for each, so this is d + 0.0 in float64, the
+            # same bits as below without its norm
             out = d.astype(np.float64)
             out += 0.0
             return out.reshape(p.shape[:-1])
-        clipped = np.clip(q, 0, self.shape - 1)
-        extra = np.linalg.norm((q - clipped) * self.pitch, axis=1)
+        e = (q - clipped) * self.pitch
+        extra = np.sqrt(np.add.reduce(e * e, axis=1))  # np.linalg.norm(e, axis=1)'s own arithmetic
         return (d + extra).reshape(p.shape[:-1])
 
     def gradient(self, points: np.ndarray) -> np.ndarray:

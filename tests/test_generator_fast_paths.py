@@ -102,3 +102,189 @@ def test_one_pose_moves_points_as_the_batched_transform_does():
             ref = p @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3]
             got = G.transform_points(T, p)
             assert got.shape == ref.shape and got.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("mesh", [trimesh.creation.icosphere(3, 0.05), trimesh.creation.box((0.08, 0.05, 0.12)),
+                                  trimesh.creation.annulus(0.02, 0.05, 0.04)])
+def test_the_bulk_broad_phase_finds_each_rays_candidates_in_trimeshs_order_and_so_the_same_hits(mesh):
+    """Rays through, past and away from the mesh, in bundles of 1 to 75 and none at all: the candidates are
+    trimesh's own per-ray queries' arrays (ids and their order), and a cast gives trimesh's arrays."""
+    from trimesh.ray import ray_triangle
+
+    from h2g_bench.raycast import bulk_ray_candidates, intersects_location
+
+    rng = np.random.default_rng(5)
+    tree = mesh.triangles_tree
+    hit_some = 0
+    for n in (0, 1, 2, 75):
+        origins = rng.normal(size=(n, 3)) * 0.2
+        aims = rng.normal(size=(n, 3)) * rng.choice([0.01, 0.2], size=(n, 1))  # near the centre or anywhere
+        dirs = (aims - origins) / np.linalg.norm(aims - origins, axis=1, keepdims=True)
+        ref, got = ray_triangle.ray_triangle_candidates(origins, dirs, tree), bulk_ray_candidates(origins, dirs, tree)
+        for a, b in zip(ref, got):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+        for multiple in (True, False):
+            want = mesh.ray.intersects_location(origins, dirs, multiple_hits=multiple)
+            have = intersects_location(mesh, origins, dirs, multiple_hits=multiple)
+            for a, b in zip(want, have):
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+            hit_some += len(want[0])
+    assert ray_triangle.ray_triangle_candidates is not bulk_ray_candidates  # trimesh's own again afterwards
+    assert hit_some > 50
+
+
+def _close_finger_reference(hand, sdf, T, angles, finger, active):
+    """The step-by-step search that close_finger replaced: a query a step, stopping at the first touch."""
+    from h2g_bench.synth.grasp_synthesis import CONTACT_TOL
+
+    angles = dict(angles)
+
+    def gap(a):
+        return float(np.min(sdf(G.transform_points(T, hand.points(H.HandPose({**angles, finger: a}), finger=finger)))))
+
+    for c in np.linspace(0.0, 1.0, 21)[1:]:
+        step = H.close_toward(H.HandPose(angles), finger, c)
+        if gap(step) < CONTACT_TOL:
+            if active:
+                lo, hi = np.asarray(angles[finger], float), step
+                for _ in range(5):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if gap(mid) < CONTACT_TOL else (mid, hi)
+                angles[finger] = hi
+            break
+        angles[finger] = step
+    return angles[finger]
+
+
+def test_a_finger_closes_to_the_joints_the_step_by_step_search_found():
+    """Hands around a box, their fingers touching at the first step, part way or never, active and idle:
+    the two-query search ends on the step-by-step search's joints, bit for bit."""
+    from h2g_bench.synth.hand_first import close_finger
+
+    mesh = trimesh.creation.box((0.06, 0.04, 0.10))
+    sdf = GridSDF(mesh)
+    hand = H.HandModel(0.185, "right", seed=4)
+    rng = np.random.default_rng(6)
+    where = {"first": 0, "later": 0, "never": 0}
+    for _ in range(60):
+        T = G.make_pose(G.quat_to_matrix(rng.normal(size=4)), rng.normal(size=3) * 0.06)
+        grasp_type = str(rng.choice(list(H.GRASP_TYPES)))
+        angles = dict(H.open_pose(grasp_type).angles)
+        for f in H.FINGER_ORDER:
+            for active in (True, False):
+                want = _close_finger_reference(hand, sdf, T, angles, f, active)
+                got = close_finger(hand, sdf, T, angles, f, active)
+                assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+            idle = _close_finger_reference(hand, sdf, T, angles, f, False)  # where an idle finger stops
+            where["first" if idle is angles[f] else "never" if idle.tobytes() == _fully_closed(angles, f).tobytes()
+                  else "later"] += 1
+    assert min(where.values()) >= 5, where
+
+
+def _fully_closed(angles, finger):
+    a = dict(angles)
+    for c in np.linspace(0.0, 1.0, 21)[1:]:
+        a[finger] = H.close_toward(H.HandPose(a), finger, c)
+    return a[finger]
+
+
+def _track_points_reference(object_points, object_normals, track_ids, object_poses, hand_points_world, K, T_world_cam,
+                            rng, pixel_sigma=2.0):
+    """observe.track_points as it was before its per-frame values were computed once per frame."""
+    from h2g_bench.sim.cameras import project
+
+    n = len(object_poses)
+    local = object_points[track_ids]
+    normals = object_normals[track_ids]
+    cam_pos = T_world_cam[:3, 3]
+    out = np.empty((n, len(track_ids), 2))
+    vis_true = np.zeros((n, len(track_ids)), dtype=bool)
+    for i in range(n):
+        pw = G.transform_points(object_poses[i], local)
+        nw = normals @ object_poses[i, :3, :3].T
+        uv, z = project(pw, K, T_world_cam)
+        facing = np.sum(nw * (cam_pos - pw), axis=1) > 0
+        uv_h, z_h = project(hand_points_world[i], K, T_world_cam)
+        tree = cKDTree(uv_h)
+        d, j = tree.query(uv, distance_upper_bound=6.0)
+        hidden_by_hand = np.isfinite(d) & (z_h[np.minimum(j, len(z_h) - 1)] < z - 0.003)
+        vis_true[i] = facing & ~hidden_by_hand & (z > 0)
+        out[i] = uv
+    # tracker dynamics
+    est = np.empty_like(out)
+    offset = np.zeros((len(track_ids), 2))
+    mode = np.zeros(len(track_ids), dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
+    for i in range(n):
+        for k in range(len(track_ids)):
+            if vis_true[i, k]:
+                if i > 0 and not vis_true[i - 1, k]:  # reappearance: relock or keep an offset
+                    offset[k] = 0.0 if rng.random() < 0.5 else est[i - 1, k] - out[i, k]
+                est[i, k] = out[i, k] + offset[k] + rng.normal(scale=pixel_sigma, size=2)
+            else:
+                if i == 0:
+                    est[i, k] = out[i, k]
+                    continue
+                if vis_true[i - 1, k]:
+                    mode[k] = rng.choice(3, p=[0.4, 0.35, 0.25])
+                prev = est[i - 1, k]
+                if mode[k] == 0:
+                    est[i, k] = prev
+                elif mode[k] == 1:  # follow the hand's image motion
+                    uv_h0, _ = project(hand_points_world[i - 1].mean(0), K, T_world_cam)
+                    uv_h1, _ = project(hand_points_world[i].mean(0), K, T_world_cam)
+                    est[i, k] = prev + (uv_h1 - uv_h0)
+                else:  # drift toward the nearest visible tracked point
+                    vis = np.flatnonzero(vis_true[i])
+                    if len(vis):
+                        tgt = out[i, vis[np.argmin(np.linalg.norm(out[i, vis] - prev, axis=1))]]
+                        est[i, k] = prev + 0.3 * (tgt - prev)
+                    else:
+                        est[i, k] = prev
+    flip = rng.random(vis_true.shape) < 0.10
+    return est, vis_true ^ flip
+
+
+def _demo_scene(seed: int):
+    """A sphere carried past the camera with a hand-sized cloud sweeping across it: tracks hide behind the
+    hand, reappear, turn away and back, so every branch of the tracker's dynamics runs."""
+    from h2g_bench.sim.cameras import CAMERAS
+
+    rng = np.random.default_rng(seed)
+    sphere = trimesh.creation.icosphere(2, 0.04)
+    n = 40
+    poses = np.stack([G.make_pose(G.axis_angle_to_matrix(np.array([0.0, 0.0, 0.08 * i]) + 0.02 * rng.normal(size=3)),
+                                  np.array([0.5 + 0.004 * i, 0.0, 0.75])) for i in range(n)])
+    blob = rng.normal(size=(120, 3)) * 0.02
+    hand = np.stack([blob + [0.5 + 0.004 * i, 0.12 - 0.006 * i, 0.80] for i in range(n)])
+    cam = CAMERAS["first_person"]
+    ids = rng.choice(len(sphere.vertices), 60, replace=False)
+    return sphere.vertices, sphere.vertex_normals, ids, poses, hand, cam.K(), cam.T_world_cam()
+
+
+def test_tracks_and_occlusion_computed_once_per_frame_are_the_per_track_ones():
+    from h2g_bench.synth.observe import occlusion_fraction, track_points
+
+    for seed in range(3):
+        pts, nrm, ids, poses, hand, K, T = _demo_scene(seed)
+        want = _track_points_reference(pts, nrm, ids, poses, hand, K, T, np.random.default_rng(seed))
+        got = track_points(pts, nrm, ids, poses, hand, K, T, np.random.default_rng(seed))
+        for a, b in zip(want, got):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+        hidden = ~want[1]
+        assert 0.05 < hidden.mean() < 0.9  # tracks do hide (and the reported visibility carries its flips)
+        for i in (0, 15, 30):
+            obj = G.transform_points(poses[i], pts)
+            for r in (4.0, 10.0):
+                frac = occlusion_fraction(hand[i][:21], obj, K, T, r)
+                uv_h, z_h = _project(hand[i][:21], K, T)
+                uv_o, z_o = _project(obj, K, T)
+                tree = cKDTree(uv_o)
+                ref = sum(1 for u, zh in zip(uv_h, z_h)
+                          if (idx := tree.query_ball_point(u, r)) and np.min(z_o[idx]) < zh - 0.005) / 21
+                assert frac == ref
+
+
+def _project(p, K, T):
+    from h2g_bench.sim.cameras import project
+
+    return project(p, K, T)

@@ -42,6 +42,7 @@ import numpy as np
 from h2g_bench.geometry import axis_angle_to_matrix, make_pose, normalize, transform_points
 from h2g_bench.grasping import Grasp, gripper_points, snap_grasp_to_contact
 from h2g_bench.grippers import UMI
+from h2g_bench.raycast import intersects_location
 from h2g_bench.sdf import GridSDF
 from h2g_bench.synth.grasp_synthesis import (
     CONTACT_TOL,
@@ -98,7 +99,7 @@ def _chords(obj_mesh, centres: np.ndarray, xs: np.ndarray, reach: float = 0.3) -
     call for that line alone returns them, so the result is the same, line by line.
     """
     origins = centres - reach * xs
-    locs, ray, tri = obj_mesh.ray.intersects_location(origins, xs, multiple_hits=True)
+    locs, ray, tri = intersects_location(obj_mesh, origins, xs, multiple_hits=True)
     out: list[tuple | None] = []
     for k in range(len(centres)):
         sel = np.flatnonzero(ray == k)
@@ -156,6 +157,54 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     return Grasp(T, w, np.stack([p1, p2]), np.stack([n1, n2]), 1.0 - a / cone)
 
 
+CLOSE_FRACTIONS = np.linspace(0.0, 1.0, 21)[1:]  # a finger closes in 20 steps, each this share of the rest
+
+
+def closing_steps(angles: dict[str, np.ndarray], finger: str) -> list[np.ndarray]:
+    """The 20 joint settings ``finger`` closes through from ``angles``, each step taking its share of the
+    way left to fully closed (:func:`close_toward` from the step before)."""
+    cur, out = dict(angles), []
+    for c in CLOSE_FRACTIONS:
+        cur[finger] = close_toward(HandPose(cur), finger, c)
+        out.append(cur[finger])
+    return out
+
+
+def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str, np.ndarray], finger: str,
+                 active: bool) -> np.ndarray:
+    """The joints ``finger`` of the hand at pose ``T`` (object frame) closes to from ``angles``: through
+    :func:`closing_steps` up to the last step clear of the object (an idle finger: resting there, or
+    fully closed); an ``active`` one then bisects into that last step, to its first touch within ~1/32
+    of the step, not a step past it.
+
+    The search's answer is the step-by-step search's, bit for bit, with two SDF queries instead of up to
+    20: half the fingers touch at the first step and the rest mostly close all the way untouched, so the
+    first step is queried alone and the other 19 together (the steps do not depend on the clearances
+    before them, each step's points are moved by the same product as alone, and a query's values are
+    per point)."""
+    def gaps(steps: list[np.ndarray]) -> np.ndarray:  # the clearance at each step
+        moved = [transform_points(T, hand.points(HandPose({finger: a}), finger=finger)) for a in steps]
+        return sdf(np.concatenate(moved)).reshape(len(steps), -1).min(axis=1)
+
+    steps = closing_steps(angles, finger)
+    touch = None
+    for first, chunk in ((0, steps[:1]), (1, steps[1:])):
+        hit = np.flatnonzero(gaps(chunk) < CONTACT_TOL)
+        if len(hit):
+            touch = first + int(hit[0])
+            break
+    if touch is None:
+        return steps[-1]
+    last_clear = steps[touch - 1] if touch else angles[finger]
+    if not active:
+        return last_clear
+    lo, hi = np.asarray(last_clear, float), steps[touch]
+    for _ in range(5):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if gaps([mid])[0] < CONTACT_TOL else (mid, hi)
+    return hi
+
+
 def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
                x: np.ndarray, z: np.ndarray, spread: float = 0.0) -> tuple[HandGrasp | None, str]:
     """The pre-shaped hand with its grip centre on ``aim``, thumb→fingers along ``x``, palm facing
@@ -183,21 +232,8 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
     opp = GRASP_TYPES[grasp_type]["opposing"]
     angles = dict(pose0.angles)
 
-    def gap(finger: str, a: np.ndarray) -> float:  # the finger's clearance with its joints at ``a``
-        return float(np.min(sdf(transform_points(T, hand.points(HandPose({**angles, finger: a}), finger=finger)))))
-
     for f in FINGER_ORDER:  # close each finger until it touches (active) or to contact / resting curl (idle)
-        for c in np.linspace(0.0, 1.0, 21)[1:]:
-            step = close_toward(HandPose(angles), f, c)
-            if gap(f, step) < CONTACT_TOL:
-                if f in ("thumb", *opp):  # the first touch, to ~1/32 of the last step, not a step past it
-                    lo, hi = np.asarray(angles[f], float), step
-                    for _ in range(5):
-                        mid = 0.5 * (lo + hi)
-                        lo, hi = (lo, mid) if gap(f, mid) < CONTACT_TOL else (mid, hi)
-                    angles[f] = hi
-                break
-            angles[f] = step
+        angles[f] = close_finger(hand, sdf, T, angles, f, active=f in ("thumb", *opp))
     final = HandPose(angles)
     d = sdf(transform_points(T, hand.points(final)))
     if np.min(d) < -MAX_PENETRATION:

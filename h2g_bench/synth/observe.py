@@ -102,12 +102,8 @@ def occlusion_fraction(hand_kp_world: np.ndarray, object_points_world: np.ndarra
     """Share of hand joints hidden behind object points from the camera."""
     uv_h, z_h = project(hand_kp_world, K, T_world_cam)
     uv_o, z_o = project(object_points_world, K, T_world_cam)
-    tree = cKDTree(uv_o)
-    hidden = 0
-    for (u, zh) in zip(uv_h, z_h):
-        idx = tree.query_ball_point(u, radius_px)
-        if idx and np.min(z_o[idx]) < zh - 0.005:
-            hidden += 1
+    near = cKDTree(uv_o).query_ball_point(uv_h, radius_px)  # every joint's disc in one query: the same sets
+    hidden = sum(1 for idx, zh in zip(near, z_h) if idx and np.min(z_o[idx]) < zh - 0.005)
     return hidden / len(uv_h)
 
 
@@ -171,6 +167,18 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
     est = np.empty_like(out)
     offset = np.zeros((len(track_ids), 2))
     mode = np.zeros(len(track_ids), dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
+    # per frame, computed once for all its tracks that need it (it was once per track: a tenth of a kept
+    # episode's generation time): the hand's image motion since the frame before, and the visible tracks
+    hand_motion: dict[int, np.ndarray] = {}
+    visible_at: dict[int, np.ndarray] = {}
+
+    def motion(i: int) -> np.ndarray:
+        if i not in hand_motion:
+            uv_h0, _ = project(hand_points_world[i - 1].mean(0), K, T_world_cam)
+            uv_h1, _ = project(hand_points_world[i].mean(0), K, T_world_cam)
+            hand_motion[i] = uv_h1 - uv_h0
+        return hand_motion[i]
+
     for i in range(n):
         for k in range(len(track_ids)):
             if vis_true[i, k]:
@@ -187,11 +195,11 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
                 if mode[k] == 0:
                     est[i, k] = prev
                 elif mode[k] == 1:  # follow the hand's image motion
-                    uv_h0, _ = project(hand_points_world[i - 1].mean(0), K, T_world_cam)
-                    uv_h1, _ = project(hand_points_world[i].mean(0), K, T_world_cam)
-                    est[i, k] = prev + (uv_h1 - uv_h0)
+                    est[i, k] = prev + motion(i)
                 else:  # drift toward the nearest visible tracked point
-                    vis = np.flatnonzero(vis_true[i])
+                    if i not in visible_at:
+                        visible_at[i] = np.flatnonzero(vis_true[i])
+                    vis = visible_at[i]
                     if len(vis):
                         tgt = out[i, vis[np.argmin(np.linalg.norm(out[i, vis] - prev, axis=1))]]
                         est[i, k] = prev + 0.3 * (tgt - prev)
