@@ -30,6 +30,14 @@ def normalize(v: np.ndarray, axis: int = -1) -> np.ndarray:
     return v / np.maximum(n, _EPS)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of two float 3-vectors: the same products and differences, so the same bits,
+    without np.cross's ~15 µs of axis handling (the generator's grasp search takes ~5,000 a kept episode)."""
+    a0, a1, a2 = np.asarray(a, dtype=float).tolist()
+    b0, b1, b2 = np.asarray(b, dtype=float).tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     z = np.zeros(v.shape[:-1])

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from h2g_bench.geometry import make_pose, normalize, transform_points
+from h2g_bench.geometry import cross3, make_pose, normalize, transform_points
 from h2g_bench.grippers import G1, UMI, ParallelGripper
 from h2g_bench.raycast import intersects_location
 from h2g_bench.sdf import GridSDF
@@ -55,7 +55,7 @@ def gripper_points(width: float, gripper: ParallelGripper = UMI, open_margin: fl
 
 def _frame(x: np.ndarray, z_hint: np.ndarray) -> np.ndarray:
     z = normalize(z_hint - np.dot(z_hint, x) * x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return np.stack([x, y, z], axis=1)
 
 
@@ -86,10 +86,10 @@ def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_point
         quality = 1.0 - max(a1, a2) / cone
         fingers, palm = gripper_points(w, gripper)
         centre = 0.5 * (p1 + p2)
-        ref = normalize(np.cross(x, rng.normal(size=3)))
+        ref = normalize(cross3(x, rng.normal(size=3)))
         for k in range(n_approach):
             ang = 2 * np.pi * k / n_approach
-            z_hint = np.cos(ang) * ref + np.sin(ang) * np.cross(x, ref)
+            z_hint = np.cos(ang) * ref + np.sin(ang) * cross3(x, ref)
             R = _frame(x, z_hint)
             T = make_pose(R, centre)
             if np.min(sdf(transform_points(T, fingers))) < clearance:

@@ -288,3 +288,14 @@ def _project(p, K, T):
     from h2g_bench.sim.cameras import project
 
     return project(p, K, T)
+
+
+def test_a_cross_product_of_two_vectors_has_np_crosss_bits():
+    rng = np.random.default_rng(7)
+    cases = [(rng.normal(size=3) * 10.0 ** rng.integers(-8, 8), rng.normal(size=3)) for _ in range(5000)]
+    cases += [(np.array([1.0, 0, 0]), [0.0, 1.0, 0.0]), (np.zeros(3), rng.normal(size=3)),
+              (np.array([np.inf, 1.0, 0.0]), np.array([0.0, np.nan, 1.0])), (np.array([-0.0, 0.0, 1.0]), np.ones(3))]
+    for a, b in cases:
+        with np.errstate(invalid="ignore"):
+            want, got = np.cross(a, b), G.cross3(a, b)
+        assert got.dtype == want.dtype and got.shape == (3,) and got.tobytes() == want.tobytes()

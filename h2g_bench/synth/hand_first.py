@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from h2g_bench.geometry import axis_angle_to_matrix, make_pose, normalize, transform_points
+from h2g_bench.geometry import axis_angle_to_matrix, cross3, make_pose, normalize, transform_points
 from h2g_bench.grasping import Grasp, gripper_points, snap_grasp_to_contact
 from h2g_bench.grippers import UMI
 from h2g_bench.raycast import intersects_location
@@ -130,7 +130,7 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     lines = []  # (closing axis, line centre), in the order the search prefers on ties
     for roll in np.radians(np.linspace(-rolls_deg, rolls_deg, steps)):
         xr = axis_angle_to_matrix(z * roll) @ x
-        y = np.cross(z, xr)
+        y = cross3(z, xr)
         lines += [(xr, centre + shift * y) for shift in np.linspace(-shifts_m, shifts_m, 5)]
     hits = _chords(obj_mesh, np.stack([c for _, c in lines]), np.stack([a for a, _ in lines]))
     for (xr, _), hit in zip(lines, hits):
@@ -150,7 +150,7 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     if best is None:
         return None
     _, x, p1, n1, p2, n2, w, a = best
-    T = make_pose(np.stack([x, np.cross(z, x), z], axis=1), 0.5 * (p1 + p2))
+    T = make_pose(np.stack([x, cross3(z, x), z], axis=1), 0.5 * (p1 + p2))
     fingers, palm = gripper_points(w)
     if np.min(sdf(transform_points(T, fingers))) < 0.001 or np.min(sdf(transform_points(T, palm))) < 0.004:
         return None
@@ -218,8 +218,8 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
     centre_h, axis_h = _opposition(hand, pose0, grasp_type)
     palm_h = np.array([0.0, 0.0, -1.0])  # the palm faces −z of the hand frame
     b_h = normalize(palm_h - np.dot(palm_h, axis_h) * axis_h)
-    Bh = np.stack([axis_h, b_h, np.cross(axis_h, b_h)], axis=1)
-    Bo = np.stack([x, z, np.cross(x, z)], axis=1)
+    Bh = np.stack([axis_h, b_h, cross3(axis_h, b_h)], axis=1)
+    Bo = np.stack([x, z, cross3(x, z)], axis=1)
     R = Bo @ Bh.T
     T = make_pose(R, aim - R @ centre_h)
     pts = hand.points(pose0)
