@@ -299,3 +299,19 @@ def test_a_cross_product_of_two_vectors_has_np_crosss_bits():
         with np.errstate(invalid="ignore"):
             want, got = np.cross(a, b), G.cross3(a, b)
         assert got.dtype == want.dtype and got.shape == (3,) and got.tobytes() == want.tobytes()
+
+
+def test_a_whole_hands_points_are_remembered_read_only_and_are_the_forward_kinematics_answer():
+    hand = H.HandModel(0.17, "left", seed=2)
+    rng = np.random.default_rng(8)
+    poses = [H.HandPose({f: H.close_toward(H.open_pose(g), f, float(rng.uniform(-0.2, 1.0))) for f in H.FINGER_ORDER})
+             for g in H.GRASP_TYPES for _ in range(3)]
+    for pose in poses:
+        pts = hand.points(pose)
+        assert pts.tobytes() == hand.joints_and_points(pose)[1].tobytes() and not pts.flags.writeable
+        assert hand.points(H.HandPose({f: pose.angles[f].copy() for f in H.FINGER_ORDER})) is pts  # by value
+    moved = H.HandPose({**poses[0].angles, "thumb": poses[0].angles["thumb"] + 1e-9})
+    assert hand.points(moved).tobytes() != hand.points(poses[0]).tobytes()
+    for x in np.linspace(0, 1, H.HAND_MEMO + 5):
+        hand.points(H.HandPose({**poses[0].angles, "index": np.array([x, 0.3, 0.1, 0.0])}))
+    assert len(hand._hand_memo) == H.HAND_MEMO

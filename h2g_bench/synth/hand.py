@@ -108,6 +108,7 @@ def close_toward(pose: HandPose, finger: str, c: float) -> np.ndarray:
 
 
 FINGER_MEMO = 512  # one finger's point sets a HandModel keeps (~2 kB each)
+HAND_MEMO = 64  # whole-hand point sets a HandModel keeps (~19 kB each)
 
 
 class HandModel:
@@ -176,7 +177,18 @@ class HandModel:
     def points(self, pose: HandPose, finger: str | None = None) -> np.ndarray:
         """Surface points (n_points, 3) in the hand frame (or only those of one finger)."""
         if finger is None:
-            return self.joints_and_points(pose)[1]
+            # The hand placement asks for the same whole hands again and again (the grasp type's open
+            # pre-shape for every placement, each placed hand again for its contact centre): answers are
+            # kept, read-only, keyed by all angles' bits
+            key = b"".join(np.asarray(pose.angles[f], dtype=np.float64).tobytes() for f in FINGER_ORDER)
+            pts = self._hand_memo.get(key)
+            if pts is None:
+                pts = self.joints_and_points(pose)[1]
+                pts.flags.writeable = False
+                if len(self._hand_memo) >= HAND_MEMO:
+                    self._hand_memo.pop(next(iter(self._hand_memo)))  # the oldest first
+                self._hand_memo[key] = pts
+            return pts
         # One finger's points depend on its own four angles only, and the hand placement asks for the
         # same ones again and again (every placement closes each finger through the same steps from
         # the same pre-shape): answers are kept per finger, read-only, keyed by the angles' bits.
@@ -287,4 +299,5 @@ class HandModel:
                         for fi in range(len(FINGER_ORDER)) for b in range(3)}
         self._finger_layouts: dict[str, tuple[int, list]] = {}  # _finger_points' rows, per finger, on first use
         self._finger_memo: dict[str, dict[bytes, np.ndarray]] = {}  # points(pose, finger)'s recent answers
+        self._hand_memo: dict[bytes, np.ndarray] = {}  # points(pose)'s recent answers
 
