@@ -111,6 +111,18 @@ FINGER_MEMO = 512  # one finger's point sets a HandModel keeps (~2 kB each)
 HAND_MEMO = 64  # whole-hand point sets a HandModel keeps (~19 kB each)
 
 
+def _remember(memo: dict[bytes, np.ndarray], key: bytes, limit: int, compute) -> np.ndarray:
+    """``memo[key]``, computed (read-only) and kept if missing; at most ``limit`` kept, the oldest dropped."""
+    pts = memo.get(key)
+    if pts is None:
+        pts = compute()
+        pts.flags.writeable = False
+        if len(memo) >= limit:
+            memo.pop(next(iter(memo)))
+        memo[key] = pts
+    return pts
+
+
 class HandModel:
     """One demonstrator's hand: skeleton scaled to ``length`` and a fixed surface sampling."""
 
@@ -176,32 +188,16 @@ class HandModel:
 
     def points(self, pose: HandPose, finger: str | None = None) -> np.ndarray:
         """Surface points (n_points, 3) in the hand frame (or only those of one finger)."""
+        # Both are asked for again and again by the hand placement: a whole hand (its grasp type's open
+        # pre-shape on every placement, each placed hand again for its contact centre) and one finger
+        # (every placement closes each through the same steps from the same pre-shape). Answers are kept,
+        # read-only, keyed by the angles' bits; one finger's points depend on its own four angles only.
         if finger is None:
-            # The hand placement asks for the same whole hands again and again (the grasp type's open
-            # pre-shape for every placement, each placed hand again for its contact centre): answers are
-            # kept, read-only, keyed by all angles' bits
             key = b"".join(np.asarray(pose.angles[f], dtype=np.float64).tobytes() for f in FINGER_ORDER)
-            pts = self._hand_memo.get(key)
-            if pts is None:
-                pts = self.joints_and_points(pose)[1]
-                pts.flags.writeable = False
-                if len(self._hand_memo) >= HAND_MEMO:
-                    self._hand_memo.pop(next(iter(self._hand_memo)))  # the oldest first
-                self._hand_memo[key] = pts
-            return pts
-        # One finger's points depend on its own four angles only, and the hand placement asks for the
-        # same ones again and again (every placement closes each finger through the same steps from
-        # the same pre-shape): answers are kept per finger, read-only, keyed by the angles' bits.
+            return _remember(self._hand_memo, key, HAND_MEMO, lambda: self.joints_and_points(pose)[1])
         key = np.asarray(pose.angles[finger], dtype=np.float64).tobytes()
-        memo = self._finger_memo.setdefault(finger, {})
-        pts = memo.get(key)
-        if pts is None:
-            pts = self._finger_points(self._chains(pose, only=finger)[finger][0], finger)
-            pts.flags.writeable = False
-            if len(memo) >= FINGER_MEMO:
-                memo.pop(next(iter(memo)))  # the oldest first
-            memo[key] = pts
-        return pts
+        return _remember(self._finger_memo.setdefault(finger, {}), key, FINGER_MEMO,
+                         lambda: self._finger_points(self._chains(pose, only=finger)[finger][0], finger))
 
     def finger_fk(self, pose: HandPose, finger: str) -> tuple[np.ndarray, np.ndarray]:
         """One finger's joints (4, 3: the rows :data:`FINGER_JOINTS` of :meth:`joints`) and its surface

@@ -167,19 +167,13 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
     est = np.empty_like(out)
     offset = np.zeros((len(track_ids), 2))
     mode = np.zeros(len(track_ids), dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
-    # per frame, computed once for all its tracks that need it (it was once per track: a tenth of a kept
-    # episode's generation time): the hand's image motion since the frame before, and the visible tracks
-    hand_motion: dict[int, np.ndarray] = {}
-    visible_at: dict[int, np.ndarray] = {}
-
-    def motion(i: int) -> np.ndarray:
-        if i not in hand_motion:
-            uv_h0, _ = project(hand_points_world[i - 1].mean(0), K, T_world_cam)
-            uv_h1, _ = project(hand_points_world[i].mean(0), K, T_world_cam)
-            hand_motion[i] = uv_h1 - uv_h0
-        return hand_motion[i]
-
     for i in range(n):
+        # once per frame for all its tracks (once per track, they were a tenth of a kept episode's generation
+        # time): the hand's image motion since the frame before, and the visible tracks
+        if i > 0:
+            motion = project(hand_points_world[i].mean(0), K, T_world_cam)[0] - \
+                project(hand_points_world[i - 1].mean(0), K, T_world_cam)[0]
+        visible = np.flatnonzero(vis_true[i])
         for k in range(len(track_ids)):
             if vis_true[i, k]:
                 if i > 0 and not vis_true[i - 1, k]:  # reappearance: relock or keep an offset
@@ -195,13 +189,10 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
                 if mode[k] == 0:
                     est[i, k] = prev
                 elif mode[k] == 1:  # follow the hand's image motion
-                    est[i, k] = prev + motion(i)
+                    est[i, k] = prev + motion
                 else:  # drift toward the nearest visible tracked point
-                    if i not in visible_at:
-                        visible_at[i] = np.flatnonzero(vis_true[i])
-                    vis = visible_at[i]
-                    if len(vis):
-                        tgt = out[i, vis[np.argmin(np.linalg.norm(out[i, vis] - prev, axis=1))]]
+                    if len(visible):
+                        tgt = out[i, visible[np.argmin(np.linalg.norm(out[i, visible] - prev, axis=1))]]
                         est[i, k] = prev + 0.3 * (tgt - prev)
                     else:
                         est[i, k] = prev
