@@ -119,7 +119,7 @@ def _run_unit_keeping(unit, cfg, good: set[int], root, monkeypatch, seen: list |
         return template
 
     monkeypatch.setattr(suites, "generate_episode", fake_generate)
-    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True: {"valid": True, "success": True})
+    monkeypatch.setattr(suites, "oracle_replay", lambda ep, mesh, as_run=True, env=None: {"valid": True, "success": True})
     return suites._run_unit((unit, str(root), cfg.to_json()))
 
 
@@ -392,6 +392,7 @@ def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, mon
                                                           for _ in range(6)))
     asked: dict[str, list] = {}
     replayed: list[bool] = []
+    envs: list = []
 
     def fake_generate(asset, demonstrator, viewpoint, ep_id, seed, cfg_, kind=None):
         asked.setdefault(ep_id, []).append(kind)
@@ -399,8 +400,9 @@ def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, mon
             raise Rejected("no reachable flip motion")
         return template
 
-    def fake_replay(ep, mesh, as_run=True):
+    def fake_replay(ep, mesh, as_run=True, env=None):
         replayed.append(as_run)
+        envs.append(env)
         return {"valid": True, "success": True}
 
     monkeypatch.setattr(suites, "generate_episode", fake_generate)
@@ -415,6 +417,9 @@ def test_takes_ask_for_the_slots_motion_and_validate_as_configured(tmp_path, mon
         assert (kind in cfg.motion_mix) if setting == "slot motion" else kind is None
     # as_run: replayed as `h2g-bench run --method oracle` will (test_runner checks that it is)
     assert replayed == [setting == "as run"] * 6
+    # one env for the unit's replays, so that they share its compiled scene (test_runner checks the
+    # records equal fresh envs')
+    assert envs[0] is not None and all(e is envs[0] for e in envs)
 
 
 def test_a_fitting_flip_lands_only_on_a_face_that_a_start_grasp_fits():

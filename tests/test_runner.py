@@ -192,6 +192,27 @@ def test_ray_executor_gives_the_rows_of_the_local_pool(smoke, tmp_path):
     assert len(a) == len(eps)
 
 
+def test_replays_sharing_one_env_equal_replays_on_fresh_envs(smoke):
+    """Generation replays a unit's episodes on one env (one compiled scene per object): every record
+    must equal a fresh env's, whatever the previous episode on that env was, including a switch of
+    object (the scene recompiled) and back."""
+    from h2g_bench.synth.suites import make_replay_env, oracle_replay
+
+    by_object: dict[str, list[str]] = {}
+    for e in smoke.episode_ids("test") + smoke.episode_ids("train"):
+        by_object.setdefault(smoke.load(e).object_id, []).append(e)
+    a, b = [ids for ids in by_object.values() if len(ids) >= 2][:2]
+    order = [a[0], a[1], b[0], a[0]]
+    env = make_replay_env()
+    try:
+        for e in order:
+            ep = smoke.load(e)
+            mesh = smoke.mesh(ep.object_id)
+            assert oracle_replay(ep, mesh, env=env) == oracle_replay(ep, mesh), e
+    finally:
+        env.close()
+
+
 def test_default_physical_validation_replays_what_a_default_oracle_run_does(smoke, tmp_path):
     """oracle_replay's default (as_run) replays as the runner executes, so the validation of
     validation_replay="as_run" checks exactly what `h2g-bench run --method oracle` will execute, to the bit."""

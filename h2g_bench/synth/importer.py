@@ -350,7 +350,7 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
     from tqdm import tqdm
 
     from h2g_bench.data.meshes import obj_bytes
-    from h2g_bench.synth.suites import oracle_replay
+    from h2g_bench.synth.suites import make_replay_env, oracle_replay
 
     src, out = Path(src), Path(out)
     ep_root = src / "episodes"
@@ -366,6 +366,9 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
     tmp = out.parent / f".{out.name}.importing"
     if tmp.exists():
         shutil.rmtree(tmp)
+    # one compiled scene per object for the replays (episodes are in id order, so an object's are
+    # rarely neighbours: keep a few)
+    replay_env = make_replay_env(scene_cache=4) if validate_physics else None
     try:
         rows = []
         for oid, o in objects.items():  # ids checked by read_recording; the resolve is a second guard
@@ -373,7 +376,7 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
             mesh_file.parent.mkdir(parents=True, exist_ok=True)
             mesh_file.write_bytes(obj_bytes(o["mesh"]))
         for ep in tqdm(episodes, desc="importing", unit="ep", disable=not progress):
-            replay = oracle_replay(ep, objects[ep.attrs["object_id"]]["mesh"]) if validate_physics else None
+            replay = oracle_replay(ep, objects[ep.attrs["object_id"]]["mesh"], env=replay_env) if validate_physics else None
             ep.extra["oracle_replay"] = replay
             rel = f"episodes/{ep.id}.npz"
             sha = save_episode(ep, resolve_inside(tmp, rel, path=src / "episodes", field=None))
@@ -401,6 +404,9 @@ def import_recordings(src: str | Path, out: str | Path, *, name: str | None = No
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if replay_env is not None:
+            replay_env.close()
     return out
 
 

@@ -247,13 +247,18 @@ def _categories(n: int, seed: int) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- validation
-def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
+def oracle_replay(ep, mesh, as_run: bool = True, env=None) -> dict[str, Any]:
     """Replay the paired UMI trajectory on the simulated robot; the physical-validation record.
 
     ``as_run``: replay exactly as a default `h2g-bench run --method oracle` will — the executor seed
     the run gives this episode (it drives the IK's random restarts) and the runner's plan check before
     execute's own (the SO(3) re-projection is not bit-idempotent, and contact physics amplifies 1e-16
     into 1e-3°). Otherwise executor seed 0 and one check: how revisions 2 and 3 were validated.
+
+    ``env``: an ``ee_pose`` PlaceEnv to replay on, left open. :func:`_run_unit` passes one per object
+    so that its replays reuse one compiled scene (a compile was 7 % of generation's CPU time); a
+    reused scene's dynamics equal a fresh compile's bit for bit (``Simulation.set_episode_poses``),
+    as the runner's persistent workers rely on too. None: a fresh env, closed after.
     """
     from h2g_bench.envs.place import PlaceEnv
     from h2g_bench.plan import umi_plan
@@ -263,11 +268,14 @@ def oracle_replay(ep, mesh, as_run: bool = True) -> dict[str, Any]:
     plan, seed = umi_plan(ep), 0
     if as_run:
         plan, seed = plan.validate(), executor_seed(DEFAULT_RUN_SEED, ep.id)
-    env = PlaceEnv(episodes=[ep.id])
+    own = env is None
+    if own:
+        env = PlaceEnv(episodes=[ep.id])
     try:
         res = execute(env, plan, ep, seed=seed, mesh=mesh)
     finally:
-        env.close()
+        if own:
+            env.close()
     m = res.metrics
     ok = bool(m["success"] and m["topa_deg"] <= ORACLE_MAX_TOPA_DEG and not m.get("object_dropped", False)
               and res.status == "ok")
@@ -299,10 +307,11 @@ def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int
 
 def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, asset: ObjectAsset, mesh,
                family: str, root: Path, cfg: GeneratorConfig, attempts: range,
-               rejected: dict[str, int]) -> dict[str, Any] | None:
+               rejected: dict[str, int], replay_env=None) -> dict[str, Any] | None:
     """Try the given attempt numbers for one slot; the manifest row of the first take that is kept.
 
     Attempt ``a`` of a slot always draws from the same seed, so extending the range only adds takes.
+    ``replay_env``: the env the oracle replays on (:func:`oracle_replay`).
     """
     ep_id = f"{unit.object_id}-{s_idx:02d}"
     for attempt in attempts:
@@ -315,7 +324,7 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
             continue
-        replay = oracle_replay(ep, mesh, as_run=cfg.validation_replay == "as_run")
+        replay = oracle_replay(ep, mesh, as_run=cfg.validation_replay == "as_run", env=replay_env)
         ep.extra["oracle_replay"] = replay
         if slot.validate and not replay["valid"]:
             rejected["oracle replay failed"] = rejected.get("oracle replay failed", 0) + 1
@@ -343,6 +352,26 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
         return json.loads(record_path.read_text())
     cfg = GeneratorConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg_d.items()})
     t0 = time.perf_counter()
+    replay_env = make_replay_env()
+    try:
+        record = _build_unit(unit, root, cfg, replay_env)
+    finally:
+        replay_env.close()
+    record["seconds"] = time.perf_counter() - t0
+    atomic_write_json(record_path, record)
+    return record
+
+
+def make_replay_env(scene_cache: int = 1):
+    """An env for :func:`oracle_replay` to share across episodes, keeping ``scene_cache`` compiled
+    scenes (a unit's replays are all of one object, so one)."""
+    from h2g_bench.envs.place import PlaceEnv
+
+    return PlaceEnv(scene_cache=scene_cache)
+
+
+def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) -> dict[str, Any]:
+    """One object's episodes (replacing a procedural object that has too few), and their record."""
     rejected: dict[str, int] = {}
     rows: list[dict[str, Any]] = []
     asset = None
@@ -362,7 +391,7 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
         missing: list[int] = []
         for s_idx, slot in enumerate(unit.slots):
             row = _fill_slot(unit, s_idx, slot, obj_try, asset, mesh, family, root, cfg,
-                             range(cfg.max_attempts_per_episode), rejected)
+                             range(cfg.max_attempts_per_episode), rejected, replay_env)
             if row is None:
                 missing.append(s_idx)
             else:
@@ -379,15 +408,13 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
     for s_idx in missing:
         if unit.slots[s_idx].validate:
             row = _fill_slot(unit, s_idx, unit.slots[s_idx], obj_try, asset, mesh, family, root, cfg, extra,
-                             rejected)
+                             rejected, replay_env)
             if row is not None:
                 rows.append(row)
     rows.sort(key=lambda r: r["episode_id"])
     assert asset is not None
-    record = {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
-              "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": time.perf_counter() - t0}
-    atomic_write_json(record_path, record)
-    return record
+    return {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
+            "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": 0.0}
 
 
 def _user_mesh(unit: ObjectUnit):
