@@ -4,9 +4,14 @@ checkpoints → every leaderboard row → the tables.
 Run from the repository root. Each step skips what is already current, so the rebuild can be
 interrupted and resumed, or spread over several sittings. On 2 cores it took about 4.5 hours on revision
 3 (generation ~25 min; training 140 min, the sum of the checkpoints' own ``seconds``; evaluation 89 min
-of episode time over 2 workers, from the committed rows); the plan speed-ups of 2026-12-18 take about
-15 min off the evaluation and ``--train-jobs 2`` about 20 min off the training (estimates, not yet a
-measured rebuild):
+of episode time over 2 workers, from the committed rows). Revision 5's, on a quiet machine with its
+evaluation data committed, is predicted at about 3 h: training 2 h 17 min with ``--train-jobs 2``, the
+29 runs about 50 min on 2 workers (``benchmarks/training_throughput.py`` and ``benchmarks/run_cost.py``
+re-time every job alone, 2026-12-21). Running the runs beside two trainings (``--only runs`` in another
+shell, as the revision-5 rebuild did) oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9×
+slower than alone and its episodes up to 2.9×, for no gain in total.
+
+How each step decides what is current:
 
 - a checkpoint is current when its ``provenance.json`` names the dataset's training split
   (``split_hash``); an interrupted training resumes from its ``train_state``;
@@ -23,8 +28,9 @@ as an in-place build's; the rows go to ``DIR/leaderboard/runs``, each learned ru
 and then moves the whole set in with one commit (``--install DIR``: checkpoints and rows, then the runs,
 which find every staged row current, and the leaderboard). The runs of the methods that train nothing
 (oracle, noop, retarget, computed, MimicFunc, 3DFlowAction) need no checkpoint, so
-``--stage DIR --only runs`` can do them while the training still goes on; the learned ones are skipped
-until their staged checkpoint is trained, and done by the next ``--only runs``.
+``--stage DIR --only runs`` can do them in a sitting of their own (beside the training they only slow it,
+above); the learned ones are skipped until their staged checkpoint is trained, and done by the next
+``--only runs``.
 
 Why stage: git keeps every committed version of a checkpoint, and a submission's diffs are capped (256
 MiB): committing the eleven checkpoints (~70 MB) staged in the repository and then moving them counted
