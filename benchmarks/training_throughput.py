@@ -56,10 +56,14 @@ def short_command(prov: dict, config: dict, steps: int, out: str) -> list[str]:
     return [sys.executable, "-m", "h2g_bench.cli", "train", *args, *sets, "--out", out, "--no-resume", "--quiet"]
 
 
+def provenance(ck: Path) -> tuple[dict, dict]:
+    """A checkpoint's provenance and training config."""
+    return json.loads((ck / "provenance.json").read_text()), json.loads((ck / "config.json").read_text())["config"]
+
+
 def short_trainings(ck: Path, steps: int, copies: int = 1) -> list[dict]:
     """The stages' records (samples/s, …) of ``copies`` short trainings of ``ck`` run at once."""
-    prov = json.loads((ck / "provenance.json").read_text())
-    config = json.loads((ck / "config.json").read_text())["config"]
+    prov, config = provenance(ck)
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     with tempfile.TemporaryDirectory() as d:
         procs = [subprocess.Popen(short_command(prov, config, steps, str(Path(d) / f"{ck.name}-{i}")), cwd=ROOT,
@@ -74,8 +78,7 @@ def short_trainings(ck: Path, steps: int, copies: int = 1) -> list[dict]:
 
 def measure(ck: Path, steps: int) -> dict:
     """One checkpoint's stages: recorded and re-timed samples/s, and the predicted seconds alone."""
-    prov = json.loads((ck / "provenance.json").read_text())
-    config = json.loads((ck / "config.json").read_text())["config"]
+    prov, config = provenance(ck)
     batch = int(config["batch_size"])
     (now,) = short_trainings(ck, steps)
     stages = {}

@@ -260,7 +260,6 @@ def oracle_replay(ep, mesh, as_run: bool = True, env=None) -> dict[str, Any]:
     reused scene's dynamics equal a fresh compile's bit for bit (``Simulation.set_episode_poses``),
     as the runner's persistent workers rely on too. None: a fresh env, closed after.
     """
-    from h2g_bench.envs.place import PlaceEnv
     from h2g_bench.plan import umi_plan
     from h2g_bench.seeding import DEFAULT_RUN_SEED, executor_seed
     from h2g_bench.sim.executor import execute
@@ -270,7 +269,7 @@ def oracle_replay(ep, mesh, as_run: bool = True, env=None) -> dict[str, Any]:
         plan, seed = plan.validate(), executor_seed(DEFAULT_RUN_SEED, ep.id)
     own = env is None
     if own:
-        env = PlaceEnv(episodes=[ep.id])
+        env = make_replay_env()
     try:
         res = execute(env, plan, ep, seed=seed, mesh=mesh)
     finally:
@@ -354,10 +353,9 @@ def _run_unit(args: tuple[ObjectUnit, str, dict]) -> dict[str, Any]:
     t0 = time.perf_counter()
     replay_env = make_replay_env()
     try:
-        record = _build_unit(unit, root, cfg, replay_env)
+        record = {**_build_unit(unit, root, cfg, replay_env), "seconds": time.perf_counter() - t0}
     finally:
         replay_env.close()
-    record["seconds"] = time.perf_counter() - t0
     atomic_write_json(record_path, record)
     return record
 
@@ -371,7 +369,8 @@ def make_replay_env(scene_cache: int = 1):
 
 
 def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) -> dict[str, Any]:
-    """One object's episodes (replacing a procedural object that has too few), and their record."""
+    """One object's episodes (replacing a procedural object that has too few), and their record (less
+    the seconds, which :func:`_run_unit` adds)."""
     rejected: dict[str, int] = {}
     rows: list[dict[str, Any]] = []
     asset = None
@@ -414,7 +413,7 @@ def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) 
     rows.sort(key=lambda r: r["episode_id"])
     assert asset is not None
     return {"object_id": unit.object_id, "category": unit.category, "family": rows[0]["family"] if rows else "",
-            "rows": rows, "rejected": rejected, "slots": len(unit.slots), "seconds": 0.0}
+            "rows": rows, "rejected": rejected, "slots": len(unit.slots)}
 
 
 def _user_mesh(unit: ObjectUnit):
