@@ -8,7 +8,8 @@ absolute timings vary ±20–30 % on these machines. ``--repeats N`` repeats the
 and reports every run (report the spread, not one figure). ``--obs-modes`` adds steps/s per
 observation mode (state, rgbd 128² and 256², pointcloud) beside bare physics.
 ``--executor N`` adds the oracle's plans of the first N test episodes through the executor (approach,
-grasp, holds, place, settle: a real plan's steps, with the held poses the moving circle lacks).
+grasp, holds, place, settle: a real plan's steps, with the held poses and contacts the moving circle
+lacks), env step against bare physics replayed from each step's recorded state.
 """
 
 from __future__ import annotations
@@ -44,26 +45,64 @@ def main() -> None:
 
 
 def executor_table(args) -> None:
-    """The oracle's plans through the executor: simulation seconds per control step (reset excluded)."""
+    """The oracle's plans through the executor (approach, descend, close, follow, open, retreat, settle),
+    env step against bare physics on the same work: what a benchmark run pays, beside the moving circle.
+
+    A pass-through wrapper keeps the integration state before each step and the controls the step set
+    (untimed) and times only the env's own ``step``; after each episode, bare ``mj_step`` replays every
+    step from its recorded state with its controls, so both do the same contacts and solver iterations
+    (held poses included, where the env reuses the last IK solve). Reset is excluded from both."""
     import gymnasium as gym
+    import mujoco
 
     from h2g_bench.data.io import Dataset
     from h2g_bench.registry import make_method
     from h2g_bench.sim.executor import execute
     from h2g_bench.synth.suites import ensure_suite
 
+    class Recorder(gym.Wrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.t_env, self.steps = 0.0, []
+
+        def step(self, action):
+            sim = self.env.unwrapped.sim
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            state = np.empty(mujoco.mj_stateSize(sim.model, spec))
+            mujoco.mj_getState(sim.model, sim.data, state, spec)
+            t = time.perf_counter()
+            out = self.env.step(action)
+            self.t_env += time.perf_counter() - t
+            self.steps.append((state, sim.data.ctrl.copy()))
+            return out
+
     ds = Dataset(args.dataset or ensure_suite(args.suite, workers=1))
-    env = gym.make("H2G-Place-v0", dataset=ds.root)
+    env = Recorder(gym.make("H2G-Place-v0", dataset=ds.root, max_episode_steps=10**9))
     oracle = make_method("oracle")
-    sim_s, steps = 0.0, 0
     ids = ds.episode_ids("test")[: args.executor]
+    execute(env, oracle.plan(ds.load(ids[0]), rng=np.random.default_rng(0)), ids[0], seed=0)  # once-per-process costs
+    t_env = t_bare = 0.0
+    n = 0
+    same = True
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for eid in ids:
-        r = execute(env, oracle.plan(ds.load(eid), rng=np.random.default_rng(0)), eid, seed=0)
-        sim_s += r.timings["sim_s"]
-        steps += len(r.trajectory["closed"])
+        env.t_env, env.steps = 0.0, []
+        execute(env, oracle.plan(ds.load(eid), rng=np.random.default_rng(0)), eid, seed=0)
+        sim = env.unwrapped.sim
+        m, d = sim.model, mujoco.MjData(sim.model)
+        for state, ctrl in env.steps:
+            mujoco.mj_setState(m, d, state, spec)
+            d.ctrl[:] = ctrl
+            t = time.perf_counter()
+            mujoco.mj_step(m, d, nstep=sim.n_substeps)
+            t_bare += time.perf_counter() - t
+        same &= bool(np.array_equal(d.qpos, sim.data.qpos))
+        t_env += env.t_env
+        n += len(env.steps)
     env.close()
-    print(f"\noracle through the executor: {len(ids)} episodes, {steps} steps, "
-          f"{1e3 * sim_s / max(steps, 1):.3f} ms/step")
+    print(f"\noracle plans through the executor ({len(ids)} {args.suite} test episodes, ee_pose, reset excluded)")
+    print(f"{'steps':>6s} {'env ms/step':>12s} {'mj_step ms':>11s} {'ratio':>6s} {'same trajectory':>15s}")
+    print(f"{n:6d} {1e3 * t_env / n:12.3f} {1e3 * t_bare / n:11.3f} {t_env / t_bare:6.2f} {str(same):>15s}")
 
 
 def obs_mode_table(args) -> None:
