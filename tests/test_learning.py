@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
 
 from h2g_bench.geometry import make_pose, random_rotation
 from h2g_bench.learning.diffusion import Diffusion, alphas_cumprod
-from h2g_bench.learning.dit import FinalLayer, TokenDenoiser, zero_final
+from h2g_bench.learning.dit import ConditioningMemo, FinalLayer, TokenDenoiser, zero_final
 from h2g_bench.learning.point_transformer import PointTransformerEncoder, farthest_point_sample
 from h2g_bench.learning.representations import (
     REPRESENTATIONS,
@@ -95,6 +97,63 @@ def test_adaln_zero_blocks_start_as_identity_and_output_zero():
     assert torch.allclose(h, x)
     fin = zero_final(FinalLayer(32, 9))
     assert torch.equal(fin(h, c), torch.zeros(2, 5, 9)) and fin(h[:, 0], c).shape == (2, 9)
+
+
+def _random_dit(seed: int) -> torch.nn.ModuleList:
+    """A TokenDenoiser and a FinalLayer with every weight random (adaLN-Zero's zeros would hide a wrong
+    modulation), in eval mode."""
+    torch.manual_seed(seed)
+    net = torch.nn.ModuleList([TokenDenoiser(32, depth=2, heads=4), FinalLayer(32, 9)])
+    for p in net.parameters():
+        torch.nn.init.normal_(p, std=0.3)
+    return net.eval()
+
+
+def _denoise(net: torch.nn.ModuleList, x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    h, c = net[0](x, t)
+    return net[1](h[:, -1], c)
+
+
+def test_inference_reuses_the_timestep_conditioning_with_the_same_bits_and_never_across_a_weight_change():
+    net, x = _random_dit(0), torch.randn(2, 5, 32)
+    ts = [torch.full((2,), v) for v in (999, 500, 3, 500, 999)]
+
+    def fresh(t):  # the same call on a copy, whose memos start empty: what every call computed before
+        return _denoise(copy.deepcopy(net), x, t)
+
+    with torch.no_grad():
+        out = [_denoise(net, x, t) for t in ts]
+        assert all(torch.equal(o, fresh(t)) for o, t in zip(out, ts))
+        assert net[0].t_embed(ts[1]) is net[0].t_embed(ts[3])  # a hit returns the very tensor
+        assert len(net[0].blocks[0].memo.entries) == len(net[1].memo.entries) == 3
+        # in-place weight changes (an optimiser step, an EMA update) are never answered from the memo
+        for w in (net[0].blocks[1].adaLN_modulation[1].weight, net[1].adaLN_modulation[1].bias,
+                  net[0].t_embed.mlp[2].weight):
+            w.add_(0.1)
+            changed = _denoise(net, x, ts[0])
+            assert torch.equal(changed, fresh(ts[0])) and not torch.equal(changed, out[0])
+            out[0] = changed
+        other = _random_dit(1)
+        net.load_state_dict(other.state_dict())
+        assert torch.equal(_denoise(net, x, ts[1]), _denoise(other, x, ts[1]))
+    # with gradients (training) nothing is read from or added to a memo
+    n = len(net[0].t_embed.memo.entries)
+    net.train()
+    _denoise(net, x, ts[2]).sum().backward()
+    assert len(net[0].t_embed.memo.entries) == n and net[0].blocks[0].adaLN_modulation[1].weight.grad is not None
+
+
+def test_a_memo_entry_answers_only_its_own_anchor_at_its_version():
+    lin, memo = torch.nn.Linear(2, 2).eval(), ConditioningMemo()
+    params = (lin.weight, lin.bias)
+    a, b = torch.zeros(2), torch.ones(2)
+    with torch.no_grad():
+        first = memo.get(lin, params, "k", a, lambda: lin(a))
+        assert memo.get(lin, params, "k", a, lambda: lin(b)) is first
+        # the same key with another anchor (an id reused after the first was freed) is computed afresh
+        assert torch.equal(memo.get(lin, params, "k", b, lambda: lin(b)), lin(b))
+        b.add_(1.0)  # an in-place edit of the anchor
+        assert torch.equal(memo.get(lin, params, "k", b, lambda: lin(b)), lin(torch.full((2,), 2.0)))
 
 
 @pytest.mark.parametrize("rep", REPRESENTATIONS)

@@ -10,9 +10,68 @@ train stably from scratch on little data.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import torch
 from torch import nn
+
+MEMO_ENTRIES = 2048  # per module: DDPM-500 visits 500 steps; a few samplers' steps fit side by side
+
+
+class ConditioningMemo:
+    """What a module computed from the conditioning alone, kept for the next call with the same one.
+
+    In a DiT the timestep embedding and every block's adaLN modulation depend only on the timestep (the
+    condition tokens are in the sequence), and a sampler visits the same timesteps in every episode:
+    DDPM-500 recomputed 500 × 6 small matrix products per stage and episode, about a third of a
+    CosmoH2G plan's network time, to get the same numbers again. So in inference (no grad, eval mode)
+    each module keeps its result per input: the embedding per timestep values, a modulation per
+    embedding *object* (the memoised embedding is returned as that very tensor, so identity is the key,
+    and the entry holds it, so its id cannot be reused). The stored values are what the same call
+    computed the first time, so the outputs are the same bits. Each entry also records the weights'
+    identity and in-place version (``Tensor._version`` rises with every optimiser step, EMA update and
+    ``load_state_dict``), so a weight change is never answered from the memo. Copies and pickles of a
+    module start empty. A modulation is memoised only for a memoised embedding (:meth:`anchored`): a
+    conditioning with a global vector added is a new tensor at every call, which would never hit.
+    """
+
+    FLAG = "_h2g_memoised"  # set on the tensors a memo returns: they may key another module's memo
+
+    def __init__(self) -> None:
+        self.entries: dict[Any, tuple[Any, tuple[int, ...], Any]] = {}
+
+    def __deepcopy__(self, memo: dict) -> ConditioningMemo:
+        return ConditioningMemo()
+
+    def __reduce__(self):
+        return (ConditioningMemo, ())
+
+    @classmethod
+    def anchored(cls, c: torch.Tensor) -> bool:
+        """Whether ``c`` came from a memo, and so is the same object for the same inputs."""
+        return getattr(c, cls.FLAG, False)
+
+    def get(self, module: nn.Module, params: tuple[torch.Tensor, ...], key: Any, anchor: Any,
+            compute: Callable[[], Any]) -> Any:
+        """``compute()``, or its earlier result for ``key`` (with ``anchor`` the object that must be the
+        same, at the same version, or None) while ``params`` (what ``compute`` reads of ``module``'s
+        weights) are the same tensors at the same versions."""
+        if module.training or torch.is_grad_enabled():
+            return compute()
+        weights = tuple((id(p), p._version) for p in params)
+        if anchor is not None:  # an in-place edit of the anchor changes its version too
+            weights += (anchor._version,)
+        hit = self.entries.get(key)
+        if hit is not None and hit[0] is anchor and hit[1] == weights:
+            return hit[2]
+        out = compute()
+        if isinstance(out, torch.Tensor):
+            setattr(out, self.FLAG, True)
+        if len(self.entries) >= MEMO_ENTRIES:
+            self.entries.clear()
+        self.entries[key] = (anchor, weights, out)
+        return out
 
 
 def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
@@ -29,8 +88,17 @@ class TimestepEmbedder(nn.Module):
         super().__init__()
         self.freq_dim = freq_dim
         self.mlp = nn.Sequential(nn.Linear(freq_dim, dim), nn.SiLU(), nn.Linear(dim, dim))
+        self.memo = ConditioningMemo()
 
     def forward(self, t: torch.Tensor) -> torch.Tensor:
+        if self.training or torch.is_grad_enabled():
+            return self._embed(t)
+        values = t.numpy().tobytes() if t.device.type == "cpu" else tuple(t.tolist())
+        key = (t.dtype, tuple(t.shape), t.device, values)
+        a, b = self.mlp[0], self.mlp[2]
+        return self.memo.get(self, (a.weight, a.bias, b.weight, b.bias), key, None, lambda: self._embed(t))
+
+    def _embed(self, t: torch.Tensor) -> torch.Tensor:
         half = self.freq_dim // 2
         freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32) / half)
         args = t.float()[:, None] * freqs[None]
@@ -46,9 +114,16 @@ class DiTBlock(nn.Module):
         hidden = int(dim * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, dim))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 6 * dim))
+        self.memo = ConditioningMemo()
 
     def forward(self, x: torch.Tensor, c: torch.Tensor, key_padding_mask: torch.Tensor | None = None) -> torch.Tensor:
-        s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = self.adaLN_modulation(c).chunk(6, dim=-1)
+        mod = self.adaLN_modulation
+        if ConditioningMemo.anchored(c):
+            lin = mod[1]
+            s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = self.memo.get(mod, (lin.weight, lin.bias), id(c), c,
+                                                                       lambda: mod(c).chunk(6, dim=-1))
+        else:
+            s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = mod(c).chunk(6, dim=-1)
         h = modulate(self.norm1(x), s_msa, sc_msa)
         h = self.attn(h, h, h, key_padding_mask=key_padding_mask, need_weights=False)[0]
         x = x + g_msa.unsqueeze(1) * h
@@ -61,9 +136,15 @@ class FinalLayer(nn.Module):
         self.norm = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 2 * dim))
         self.linear = nn.Linear(dim, out_dim)
+        self.memo = ConditioningMemo()
 
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        shift, scale = self.adaLN_modulation(c).chunk(2, dim=-1)
+        mod = self.adaLN_modulation
+        if ConditioningMemo.anchored(c):
+            lin = mod[1]
+            shift, scale = self.memo.get(mod, (lin.weight, lin.bias), id(c), c, lambda: mod(c).chunk(2, dim=-1))
+        else:
+            shift, scale = mod(c).chunk(2, dim=-1)
         return self.linear(modulate(self.norm(x), shift, scale))
 
 
