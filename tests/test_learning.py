@@ -143,6 +143,23 @@ def test_inference_reuses_the_timestep_conditioning_with_the_same_bits_and_never
     assert len(net[0].t_embed.memo.entries) == n and net[0].blocks[0].adaLN_modulation[1].weight.grad is not None
 
 
+def test_the_memo_works_in_inference_mode_as_the_samplers_run_it():
+    net, x = _random_dit(2), torch.randn(2, 5, 32)
+    ts = [torch.full((2,), v) for v in (999, 3, 999)]
+    with torch.no_grad():
+        expected = [_denoise(copy.deepcopy(net), x, t) for t in ts]
+    with torch.inference_mode():
+        got = [_denoise(net, x, t) for t in ts]
+        assert net[0].t_embed(ts[0]) is net[0].t_embed(ts[2])
+    assert all(torch.equal(a, b) for a, b in zip(got, expected))
+    with torch.no_grad():
+        net[1].linear.weight.mul_(0.5)
+        net[1].adaLN_modulation[1].weight.mul_(0.5)
+        expected = _denoise(copy.deepcopy(net), x, ts[0])
+    with torch.inference_mode():
+        assert torch.equal(_denoise(net, x, ts[0]), expected)
+
+
 def test_a_memo_entry_answers_only_its_own_anchor_at_its_version():
     lin, memo = torch.nn.Linear(2, 2).eval(), ConditioningMemo()
     params = (lin.weight, lin.bias)

@@ -82,7 +82,7 @@ class Diffusion:
         n = 1 + (len(self.timesteps(steps)) - 1 if sampler == "ddpm" else 0)
         return [torch.randn(shape, generator=generator) for _ in range(n)]
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def sample_many(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...],
                     n: int, *, sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
                     clip: float | None = None) -> torch.Tensor:
@@ -94,7 +94,7 @@ class Diffusion:
         noise = [torch.cat([d[i] for d in draws]) for i in range(len(draws[0]))]
         return self.sample(model, (n * shape[0], *shape[1:]), sampler=sampler, steps=steps, clip=clip, noise=noise)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def sample(self, model: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...], *,
                sampler: str = "ddpm", steps: int = 500, generator: torch.Generator | None = None,
                clip: float | None = None, noise: list[torch.Tensor] | None = None) -> torch.Tensor:

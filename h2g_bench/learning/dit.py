@@ -24,16 +24,19 @@ class ConditioningMemo:
 
     In a DiT the timestep embedding and every block's adaLN modulation depend only on the timestep (the
     condition tokens are in the sequence), and a sampler visits the same timesteps in every episode:
-    DDPM-500 recomputed 500 × 6 small matrix products per stage and episode, about a third of a
-    CosmoH2G plan's network time, to get the same numbers again. So in inference (no grad, eval mode)
-    each module keeps its result per input: the embedding per timestep values, a modulation per
-    embedding *object* (the memoised embedding is returned as that very tensor, so identity is the key,
-    and the entry holds it, so its id cannot be reused). The stored values are what the same call
-    computed the first time, so the outputs are the same bits. Each entry also records the weights'
-    identity and in-place version (``Tensor._version`` rises with every optimiser step, EMA update and
-    ``load_state_dict``), so a weight change is never answered from the memo. Copies and pickles of a
-    module start empty. A modulation is memoised only for a memoised embedding (:meth:`anchored`): a
-    conditioning with a global vector added is a new tensor at every call, which would never hit.
+    DDPM-500 recomputed 7 of a step's 17 matrix products in every stage and episode, to get the same
+    numbers again (memoised, a CosmoH2G plan takes 15 % less CPU; docs/results.md, "Speed").
+
+    So in inference (no grad, eval mode) each module keeps its result per input: the embedding per
+    timestep values, a modulation per embedding *object*. The memoised embedding is returned as that
+    very tensor, so identity is the key, and the entry holds it, so its id cannot be reused. The stored
+    values are what the same call computed the first time, so the outputs are the same bits.
+
+    Each entry also records the weights' identity and in-place version (``Tensor._version`` rises with
+    every optimiser step, EMA update and ``load_state_dict``), so a weight change is never answered from
+    the memo. Copies and pickles of a module start empty. A modulation is memoised only for a memoised
+    embedding (:meth:`anchored`): a conditioning with a global vector added is a new tensor at every
+    call, which would never hit.
     """
 
     FLAG = "_h2g_memoised"  # set on the tensors a memo returns: they may key another module's memo
@@ -60,8 +63,8 @@ class ConditioningMemo:
         if module.training or torch.is_grad_enabled():
             return compute()
         weights = tuple((id(p), p._version) for p in params)
-        if anchor is not None:  # an in-place edit of the anchor changes its version too
-            weights += (anchor._version,)
+        if anchor is not None and not anchor.is_inference():  # an in-place edit changes its version too
+            weights += (anchor._version,)  # (an inference tensor has none, and no code edits one)
         hit = self.entries.get(key)
         if hit is not None and hit[0] is anchor and hit[1] == weights:
             return hit[2]
@@ -116,18 +119,23 @@ class DiTBlock(nn.Module):
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 6 * dim))
         self.memo = ConditioningMemo()
 
+    def modulation(self, c: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """adaLN's shift, 1 + scale and gate of the attention and of the MLP, each (B, 1, D): what
+        ``modulate`` and the gates compute from ``c``, done once (and, in inference, memoised)."""
+        s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = self.adaLN_modulation(c).chunk(6, dim=-1)
+        return tuple(v.unsqueeze(1) for v in (s_msa, 1 + sc_msa, g_msa, s_mlp, 1 + sc_mlp, g_mlp))
+
     def forward(self, x: torch.Tensor, c: torch.Tensor, key_padding_mask: torch.Tensor | None = None) -> torch.Tensor:
-        mod = self.adaLN_modulation
         if ConditioningMemo.anchored(c):
-            lin = mod[1]
-            s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = self.memo.get(mod, (lin.weight, lin.bias), id(c), c,
-                                                                       lambda: mod(c).chunk(6, dim=-1))
+            lin = self.adaLN_modulation[1]
+            mod = self.memo.get(self.adaLN_modulation, (lin.weight, lin.bias), id(c), c, lambda: self.modulation(c))
         else:
-            s_msa, sc_msa, g_msa, s_mlp, sc_mlp, g_mlp = mod(c).chunk(6, dim=-1)
-        h = modulate(self.norm1(x), s_msa, sc_msa)
+            mod = self.modulation(c)
+        s_msa, a_msa, g_msa, s_mlp, a_mlp, g_mlp = mod
+        h = self.norm1(x) * a_msa + s_msa  # modulate(), with 1 + scale precomputed: the same operations
         h = self.attn(h, h, h, key_padding_mask=key_padding_mask, need_weights=False)[0]
-        x = x + g_msa.unsqueeze(1) * h
-        return x + g_mlp.unsqueeze(1) * self.mlp(modulate(self.norm2(x), s_mlp, sc_mlp))
+        x = x + g_msa * h
+        return x + g_mlp * self.mlp(self.norm2(x) * a_mlp + s_mlp)
 
 
 class FinalLayer(nn.Module):

@@ -272,7 +272,7 @@ class SingleStageMethod(SequenceMethod):
             rng.standard_normal(POSE_DIM[cfg.representation])
         return (X, C, Hs), code
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def sequence(self, inp: DemoInputs, rng: np.random.Generator, gen: torch.Generator, sampler: str | None = None,
                  steps: int | None = None) -> np.ndarray:
         """The generated world TCP poses (n_frames, 4, 4) for a demonstration's inputs."""

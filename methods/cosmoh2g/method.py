@@ -167,7 +167,7 @@ class CosmoH2GMethod(DiffusionMethod):
                 "from": str(path), "from_checkpoint_hash": other.checkpoint_hash()}
 
     # ================================================================== inference
-    @torch.no_grad()
+    @torch.inference_mode()
     def keyframes(self, inp: DemoInputs, rng: np.random.Generator, gen: torch.Generator, sampler: str | None = None,
                   steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Stage I: world TCP poses at the starting and terminal frames."""
@@ -187,7 +187,7 @@ class CosmoH2GMethod(DiffusionMethod):
             out.append(decode_pose(code, cfg.representation, o, cfg.scale))
         return out[0], out[1]
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def sequence(self, inp: DemoInputs, start: np.ndarray, end: np.ndarray, rng: np.random.Generator,
                  gen: torch.Generator, sampler: str | None = None, steps: int | None = None) -> np.ndarray:
         """Stage II: (n_frames, 3, 3) orientations, or (n_frames, 4, 4) poses for ``direct``."""
