@@ -60,6 +60,8 @@ def executor_table(args) -> None:
     from h2g_bench.sim.executor import execute
     from h2g_bench.synth.suites import ensure_suite
 
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, warm start, ctrl, mocap: all mj_step reads
+
     class Recorder(gym.Wrapper):
         def __init__(self, env):
             super().__init__(env)
@@ -67,7 +69,6 @@ def executor_table(args) -> None:
 
         def step(self, action):
             sim = self.env.unwrapped.sim
-            spec = mujoco.mjtState.mjSTATE_INTEGRATION
             state = np.empty(mujoco.mj_stateSize(sim.model, spec))
             mujoco.mj_getState(sim.model, sim.data, state, spec)
             t = time.perf_counter()
@@ -84,7 +85,6 @@ def executor_table(args) -> None:
     t_env = t_bare = 0.0
     n = 0
     same = True
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for eid in ids:
         env.t_env, env.steps = 0.0, []
         execute(env, oracle.plan(ds.load(eid), rng=np.random.default_rng(0)), eid, seed=0)

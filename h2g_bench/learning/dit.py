@@ -55,6 +55,14 @@ class ConditioningMemo:
         """Whether ``c`` came from a memo, and so is the same object for the same inputs."""
         return getattr(c, cls.FLAG, False)
 
+    def per_conditioning(self, modulation: nn.Sequential, c: torch.Tensor, compute: Callable[[], Any]) -> Any:
+        """``compute()`` of an adaLN ``modulation`` (SiLU, Linear) on ``c``: memoised per memoised ``c``,
+        computed afresh for any other conditioning."""
+        if not self.anchored(c):
+            return compute()
+        lin = modulation[1]
+        return self.get(modulation, (lin.weight, lin.bias), id(c), c, compute)
+
     def get(self, module: nn.Module, params: tuple[torch.Tensor, ...], key: Any, anchor: Any,
             compute: Callable[[], Any]) -> Any:
         """``compute()``, or its earlier result for ``key`` (with ``anchor`` the object that must be the
@@ -126,11 +134,7 @@ class DiTBlock(nn.Module):
         return tuple(v.unsqueeze(1) for v in (s_msa, 1 + sc_msa, g_msa, s_mlp, 1 + sc_mlp, g_mlp))
 
     def forward(self, x: torch.Tensor, c: torch.Tensor, key_padding_mask: torch.Tensor | None = None) -> torch.Tensor:
-        if ConditioningMemo.anchored(c):
-            lin = self.adaLN_modulation[1]
-            mod = self.memo.get(self.adaLN_modulation, (lin.weight, lin.bias), id(c), c, lambda: self.modulation(c))
-        else:
-            mod = self.modulation(c)
+        mod = self.memo.per_conditioning(self.adaLN_modulation, c, lambda: self.modulation(c))
         s_msa, a_msa, g_msa, s_mlp, a_mlp, g_mlp = mod
         h = self.norm1(x) * a_msa + s_msa  # modulate(), with 1 + scale precomputed: the same operations
         h = self.attn(h, h, h, key_padding_mask=key_padding_mask, need_weights=False)[0]
@@ -148,11 +152,7 @@ class FinalLayer(nn.Module):
 
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         mod = self.adaLN_modulation
-        if ConditioningMemo.anchored(c):
-            lin = mod[1]
-            shift, scale = self.memo.get(mod, (lin.weight, lin.bias), id(c), c, lambda: mod(c).chunk(2, dim=-1))
-        else:
-            shift, scale = mod(c).chunk(2, dim=-1)
+        shift, scale = self.memo.per_conditioning(mod, c, lambda: mod(c).chunk(2, dim=-1))
         return self.linear(modulate(self.norm(x), shift, scale))
 
 
