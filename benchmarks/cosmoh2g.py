@@ -3,11 +3,12 @@
 1. Training throughput, read from a checkpoint's provenance (samples/s per stage).
 2. Inference seconds per episode (networks + post-optimisation) for DDPM-500 and the fast sampler,
    measured here on the first ``--limit`` test episodes.
-3. With ``--runs``: the paired per-episode metric difference between two run files of the same
-   split (e.g. ``cosmoh2g`` = DDPM-500 and ``cosmoh2g-ddim50``), with seeded bootstrap intervals.
+3. With ``--runs``: the paired per-episode metric difference between two runs of the same split
+   (e.g. ``cosmoh2g`` = DDPM-500 and ``cosmoh2g-ddim10``), at every evaluation seed both have and
+   averaged over those seeds, with seeded bootstrap intervals and McNemar's test.
 
     python benchmarks/cosmoh2g.py --limit 10
-    python benchmarks/cosmoh2g.py --runs leaderboard/runs/mini --a cosmoh2g --b cosmoh2g-ddim50
+    python benchmarks/cosmoh2g.py --limit 0 --runs leaderboard/runs --a cosmoh2g-ddim10 --b cosmoh2g
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from h2g_bench.data.io import Dataset
-from h2g_bench.metrics import bootstrap_mean
 from h2g_bench.synth.suites import ensure_suite
 
 
@@ -54,21 +54,51 @@ def inference(method_name: str, suite: str, limit: int, fast_steps: int) -> None
         print(f"{sampler:>10s} {steps:6d} {np.mean(net):6.2f}±{np.std(net):.2f} {np.mean(tot):6.2f}±{np.std(tot):.2f}")
 
 
-def paired(runs: Path, a: str, b: str, split: str) -> None:
-    def load(name):
-        rows = [json.loads(x) for x in (runs / f"{name}__{split}__seed0.jsonl").read_text().splitlines() if x.strip()]
-        return {r["episode_id"]: r for r in rows}
+def paired(runs: Path, a: str, b: str, split: str, suite: str) -> None:
+    """A − B on the same episodes, at each evaluation seed both have, and averaged over those seeds.
 
-    ra, rb = load(a), load(b)
-    common = sorted(set(ra) & set(rb))
-    print(f"\n{a} − {b} on {split} ({len(common)} paired episodes; 95% bootstrap intervals)")
-    for key, label in (("goa_deg", "GOA °"), ("success", "SR pp"), ("ts", "TS"), ("topa_deg", "TOPA °")):
-        va = np.array([float(ra[e][key]) if ra[e][key] is not None else np.nan for e in common])
-        vb = np.array([float(rb[e][key]) if rb[e][key] is not None else np.nan for e in common])
-        scale = 100.0 if key == "success" else 1.0
-        est = bootstrap_mean(scale * (va - vb))
-        print(f"{label:>8s} {est.value:+8.3f}  [{est.low:+.3f}, {est.high:+.3f}]  "
-              f"({a} {scale * np.nanmean(va):.3f}, {b} {scale * np.nanmean(vb):.3f})")
+    Re-seeding moves a stochastic method's SR by several points (``h2g-bench leaderboard`` writes the
+    spread to seeds.csv), so one seed's paired difference carries that noise; averaging each episode
+    over seeds first removes part of it, and its interval is the one to read."""
+    from h2g_bench.comparisons import METRICS, Arm, mcnemar_exact, paired_bootstrap_diff, select_arm, stable_seed
+    from h2g_bench.comparisons import _values as metric_values
+    from h2g_bench.leaderboard import load_rows
+    from h2g_bench.seed_spread import common_episodes, seed_arms, seed_averaged
+
+    df = load_rows(runs)
+    seeds_a, _ = seed_arms(df, a, suite, split)
+    seeds_b, _ = seed_arms(df, b, suite, split)
+    seeds = [s for s in seeds_a if s in seeds_b]
+    print(f"\n{a} − {b} on {suite}/{split}, paired over episodes (95% bootstrap intervals; b / c: episodes only "
+          f"{a} / only {b} solved, exact McNemar p)")
+    print(f"{'seed':>10s} {'n':>4s} {'SR a':>6s} {'SR b':>6s} {'ΔSR (points)':>24s} {'b / c':>8s} {'p':>6s} "
+          f"{'ΔTOPA (°)':>24s} {'ΔGOA (°)':>24s}")
+    sr, topa, goa = (next(m for m in METRICS if m.key == k) for k in ("SR", "TOPA", "GOA"))
+
+    def interval(xa, xb, key, *tag) -> str:
+        keep = np.isfinite(xa) & np.isfinite(xb)
+        e = paired_bootstrap_diff(xa[keep], xb[keep], seed=stable_seed("cosmoh2g benchmark", a, b, key, *tag))
+        return f"{e.value:+7.2f} [{e.low:+7.2f}, {e.high:+7.2f}]"
+
+    for seed in seeds:
+        ra, rb = common_episodes([select_arm(df, Arm(name), suite, split, seed)[0] for name in (a, b)])
+        ya, yb = metric_values(ra, sr) > 0, metric_values(rb, sr) > 0
+        bb, cc = int((ya & ~yb).sum()), int((~ya & yb).sum())
+        d_sr, d_topa, d_goa = (interval(metric_values(ra, m), metric_values(rb, m), m.key, seed) for m in (sr, topa, goa))
+        print(f"{seed:>10d} {len(ra):4d} {100 * ya.mean():6.2f} {100 * yb.mean():6.2f} {d_sr:>24s} {bb:3d} / {cc:<3d} "
+              f"{mcnemar_exact(bb, cc):6.3f} {d_topa:>24s} {d_goa:>24s}")
+    if len(seeds) > 1:
+        ma, mb = seed_averaged(df, a, suite, split, seeds), seed_averaged(df, b, suite, split, seeds)
+        m = ma.merge(mb, on=["episode_id", "episode_sha256"], suffixes=("_a", "_b"))
+        print(f"{'mean of ' + str(len(seeds)):>10s} {len(m):4d} {m['SR_a'].mean():6.2f} {m['SR_b'].mean():6.2f} "
+              f"{interval(m['SR_a'].to_numpy(), m['SR_b'].to_numpy(), 'SR', 'mean'):>24s} {'':>9s} {'':>6s} "
+              f"{interval(m['TOPA_a'].to_numpy(), m['TOPA_b'].to_numpy(), 'TOPA', 'mean'):>24s}")
+    for name in (a, b):
+        used, arms = seed_arms(df, name, suite, split)
+        if len(used) > 1:
+            rates = [100 * (metric_values(r, sr) > 0).mean() for r in arms]
+            print(f"  {name}: SR over seeds {', '.join(map(str, used))}: "
+                  f"{np.mean(rates):.2f} ± {np.std(rates, ddof=1):.2f} (sd), range {min(rates):.2f}–{max(rates):.2f}")
 
 
 def main() -> None:
@@ -88,7 +118,7 @@ def main() -> None:
     if args.limit:
         inference(args.method, args.suite, args.limit, args.fast_steps)
     if args.runs:
-        paired(args.runs, args.a, args.b, args.split)
+        paired(args.runs, args.a, args.b, args.split, args.suite)
 
 
 if __name__ == "__main__":

@@ -57,7 +57,8 @@ def main() -> None:
         split = cmd[cmd.index("--split") + 1]
         if a.only is not None and name not in a.only:
             continue
-        committed = rows(COMMITTED / f"{name}__{split}__seed0.jsonl")
+        seed = cmd[cmd.index("--seed") + 1] if "--seed" in cmd else "0"
+        committed = rows(COMMITTED / f"{name}__{split}__seed{seed}.jsonl")
         with tempfile.TemporaryDirectory() as d:
             c = list(cmd)
             c[c.index("--out") + 1] = d

@@ -11,6 +11,9 @@ Aggregation rules (DESIGN §7): SR and TOPA average over all trials, failures in
 plan did not run to its end is never a success; its TOPA is where the object was left); TS is 0 for
 a row that executed nothing; GOA averages over the rows that produced a plan (its n is reported).
 
+``seeds.csv`` (and a section of the tables) holds, for every method with rows at several evaluation
+seeds, how far each seed lies from the tables' seed on the same cases (:mod:`h2g_bench.seed_spread`).
+
 What is pooled: one CSV row per method, checkpoint hash, evaluation seed, suite and split (and group);
 ``variants`` says how many (checkpoint, seed) sets a method has on that suite and split, so rows of
 retrained weights or other seeds are never averaged together. The paper tables show seed
@@ -371,6 +374,7 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
     if df.empty:
         raise FileNotFoundError(f"no result rows (*.jsonl) under {runs}; run `h2g-bench run --method NAME` first")
     from h2g_bench.comparisons import compare, render_claims
+    from h2g_bench.seed_spread import render_seed_spread, seed_spread
 
     agg = aggregate(df)
     suites = sorted(agg["suite"].unique()) if suite is None else [suite]
@@ -380,10 +384,16 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
     comps = {s: compare(df, s, seed=TABLE_SEED) for s in suites}
     atomic_write_text(out / "comparisons.csv", csv_text(pd.concat(comps.values(), ignore_index=True)))
     written["comparisons"] = out / "comparisons.csv"
+    spread = seed_spread(df, reference_seed=TABLE_SEED)
+    atomic_write_text(out / "seeds.csv", csv_text(spread))
+    written["seeds"] = out / "seeds.csv"
     for s in suites:
         md, tex = render_tables(agg, s)
         claims_md, claims_tex = render_claims(comps[s], s)
         md, tex = md + "\n" + claims_md, tex + "\n" + claims_tex
+        seeds_md, seeds_tex = render_seed_spread(spread[spread["suite"] == s])
+        if seeds_md:
+            md, tex = md + "\n" + seeds_md, tex + seeds_tex
         suffix = "" if len(suites) == 1 else f"_{s}"
         atomic_write_text(out / f"tables{suffix}.md", md)
         atomic_write_text(out / f"tables{suffix}.tex", tex)

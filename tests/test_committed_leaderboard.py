@@ -26,9 +26,10 @@ def test_the_rebuild_tool_covers_every_committed_run_and_shipped_checkpoint():
     from h2g_bench.synth.suites import GENERATOR_REVISION
 
     tool = _rebuild_tool()
-    planned = {f"{run[2] or run[0]}__{run[1]}" for run in tool.runs(GENERATOR_REVISION)}
-    committed = {f.name.removesuffix("__seed0.jsonl") for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl")}
-    assert committed <= planned and planned - committed == NOT_YET_REBUILT
+    planned = set(tool.run_files(GENERATOR_REVISION))
+    committed = {f.name.removesuffix(".jsonl") for f in (ROOT / "runs" / "mini").glob("*.jsonl")}
+    assert committed <= planned and {f.rsplit("__", 1)[0] for f in planned - committed} == NOT_YET_REBUILT
+    assert any(not f.endswith("__seed0") for f in committed)  # the seed spread's runs are committed too
     trained = {Path(out).resolve() for _m, out, _x in tool.trained(GENERATOR_REVISION)}
     shipped = {Path(run[4]).resolve() for run in tool.runs(GENERATOR_REVISION) if len(run) > 4}  # a run's own checkpoint
     for name in available_methods():
@@ -80,7 +81,7 @@ def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_
     stage = tmp_path / "stage"
     staged = tool.run_commands(5, ["h2g-bench"], 2, stage)
     in_repo = tool.run_commands(5, ["h2g-bench"], 2, None)
-    assert [c[0] for c in staged] == [c[0] for c in in_repo] and len(staged) == len(tool.runs(5))
+    assert [c[0] for c in staged] == [c[0] for c in in_repo] and len(staged) == len(tool.run_files(5))
     for (label, cmd, ck), (_, repo_cmd, repo_ck) in zip(staged, in_repo):
         assert cmd[cmd.index("--out") + 1] == str(stage / "leaderboard" / "runs")
         assert repo_cmd[repo_cmd.index("--out") + 1] == str(Path("leaderboard/runs"))
@@ -96,6 +97,12 @@ def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_
     assert by_label["run im2flow2act-2d test"] == stage / tool.RGBD_TRAIN[0][1]
     assert by_label["run im2flow2act-ddpm50 test"] == by_label["run im2flow2act test"] != by_label["run im2flow2act-2d test"]
     assert by_label["run cosmoh2g-ddim10 test"] == stage / "methods/cosmoh2g/checkpoints/cosmoh2g-cpu-mini"
+    # a run's other evaluation seeds: the same command and checkpoint, with --seed
+    commands = {label: cmd for label, cmd, _ck in staged}
+    for seed in (1, 2):
+        assert by_label[f"run cosmoh2g-ddim10 test seed {seed}"] == by_label["run cosmoh2g-ddim10 test"]
+        assert commands[f"run cosmoh2g test seed {seed}"] == [*commands["run cosmoh2g test"], "--seed", str(seed)]
+    assert "--seed" not in commands["run cosmoh2g test"] and "run cosmoh2g hand-scale seed 1" not in commands
 
     monkeypatch.chdir(tmp_path)
     entries = [("a", "methods/a/checkpoints/a-cpu-mini", [])]

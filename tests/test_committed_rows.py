@@ -35,7 +35,7 @@ def _committed(name: str) -> dict[str, dict]:
 
 
 def test_every_committed_row_scored_exactly_the_committed_evaluation_files(sample):
-    files = sorted(RUNS.glob("*__seed0.jsonl"))
+    files = sorted(RUNS.glob("*.jsonl"))  # every evaluation seed's rows
     assert files
     for f in files:
         rows = read_rows(f)

@@ -7,9 +7,10 @@ interrupted and resumed, or spread over several sittings. On 2 cores it took abo
 of episode time over 2 workers, from the committed rows). Revision 5's, on a quiet machine with its
 evaluation data committed, is predicted at about 3 h: training 2 h 17 min with ``--train-jobs 2``, the
 29 runs about 50 min on 2 workers (``benchmarks/training_throughput.py`` and ``benchmarks/run_cost.py``
-re-time every job alone, 2026-12-21). Running the runs beside two trainings (``--only runs`` in another
-shell, as the revision-5 rebuild did) oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9×
-slower than alone and its episodes up to 2.9×, for no gain in total.
+re-time every job alone, 2026-12-21); the 4 seed-spread runs added since (``EXTRA_SEEDS``) took 6.5 min.
+Running the runs beside two trainings (``--only runs`` in another shell, as the revision-5 rebuild did)
+oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9× slower than alone and its episodes up
+to 2.9×, for no gain in total.
 
 How each step decides what is current:
 
@@ -96,6 +97,11 @@ RUNS = [
 # a fifth element is the checkpoint the run uses
 RGBD_RUNS = [*[(m, "test", f"{m}-mono", ["use_depth=false"]) for m in ("mimicfunc", "3dflowaction")],
              ("im2flow2act", "test", "im2flow2act-2d", [], RGBD_TRAIN[0][1])]
+# evaluation seeds beyond 0 (the tables' seed) of a run, by (label, split): CosmoH2G under its two samplers
+# re-run with other seeds on the same cases, so that every method or sampler difference can be read against
+# what re-seeding one method does (h2g_bench.seed_spread; issue 21 item 4's sampler comparison rests on it)
+EXTRA_SEEDS: dict[tuple[str, str], tuple[int, ...]] = {("cosmoh2g", "test"): (1, 2),
+                                                       ("cosmoh2g-ddim10", "test"): (1, 2)}
 RUNS_DIR = Path("leaderboard/runs")
 
 
@@ -118,6 +124,17 @@ def trained(rev: int) -> list[tuple[str, str, list[str]]]:
 def runs(rev: int) -> list[tuple]:
     """The runs a rebuild on revision ``rev`` executes (the depth comparison needs RGB-D captures)."""
     return RUNS + (RGBD_RUNS if rev >= 4 else [])
+
+
+def run_seeds(run: tuple) -> tuple[int, ...]:
+    """The evaluation seeds a run is executed with: 0, and its :data:`EXTRA_SEEDS`."""
+    method, split, label = run[:3]
+    return (0, *EXTRA_SEEDS.get((label or method, split), ()))
+
+
+def run_files(rev: int) -> list[str]:
+    """The row files (``<label>__<split>__seed<N>``, without ``.jsonl``) a rebuild on revision ``rev`` writes."""
+    return [f"{run[2] or run[0]}__{run[1]}__seed{seed}" for run in runs(rev) for seed in run_seeds(run)]
 
 
 def install(stage: Path, entries: list[tuple[str, str, list[str]]], dry: bool) -> None:
@@ -158,7 +175,8 @@ def run_commands(rev: int, cli: list[str], workers: int,
     for method, out, _ in trained(rev):
         trained_at.setdefault(method, out)
     cmds = []
-    for method, split, label, sets, *checkpoint in runs(rev):
+    for run in runs(rev):
+        method, split, label, sets, *checkpoint = run
         cmd = [*cli, "run", "--method", method, *suite_args(rev), "--split", split,
                "--workers", str(workers), "--out", str(out_dir), "--resume", "--quiet"]
         ck = checkpoint[0] if checkpoint else (trained_at.get(method) if stage is not None else None)
@@ -169,7 +187,9 @@ def run_commands(rev: int, cli: list[str], workers: int,
             cmd += ["--set", s]
         if label:
             cmd += ["--label", label]
-        cmds.append((f"run {label or method} {split}", cmd, ck_path))
+        for seed in run_seeds(run):
+            name = f"run {label or method} {split}" + (f" seed {seed}" if seed else "")
+            cmds.append((name, cmd + (["--seed", str(seed)] if seed else []), ck_path))
     return cmds
 
 
