@@ -85,7 +85,7 @@ def seed_averaged(df: pd.DataFrame, method: str, suite: str, split: str,
         return pd.DataFrame(columns=["episode_id", "episode_sha256", "SR", "TS", "TOPA", "n_seeds"])
     out = pd.DataFrame({"episode_id": arms[0]["episode_id"], "episode_sha256": arms[0]["episode_sha256"]})
     for m in METRICS:
-        if m.key != "GOA":  # GOA is a property of the plan, not of where it was executed: averaged all the same
+        if m.key != "GOA":  # GOA exists only where a plan was made: these three every row has
             out[m.key] = np.mean([metric_values(a, m) for a in arms], axis=0)
     out["n_seeds"] = len(used)
     return out
