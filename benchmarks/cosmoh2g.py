@@ -60,10 +60,11 @@ def paired(runs: Path, a: str, b: str, split: str, suite: str) -> None:
     Re-seeding moves a stochastic method's SR by several points (``h2g-bench leaderboard`` writes the
     spread to seeds.csv), so one seed's paired difference carries that noise; averaging each episode
     over seeds first removes part of it, and its interval is the one to read."""
-    from h2g_bench.comparisons import METRICS, Arm, mcnemar_exact, paired_bootstrap_diff, select_arm, stable_seed
+    from h2g_bench.comparisons import METRICS, Arm, paired_bootstrap_diff, select_arm, stable_seed
+    from h2g_bench.comparisons import _sr_test as sr_test
     from h2g_bench.comparisons import _values as metric_values
     from h2g_bench.leaderboard import load_rows
-    from h2g_bench.seed_spread import common_episodes, seed_arms, seed_averaged
+    from h2g_bench.seed_spread import common_episodes, seed_arms, seed_averaged, seed_spread
 
     df = load_rows(runs)
     seeds_a, _ = seed_arms(df, a, suite, split)
@@ -82,23 +83,22 @@ def paired(runs: Path, a: str, b: str, split: str, suite: str) -> None:
 
     for seed in seeds:
         ra, rb = common_episodes([select_arm(df, Arm(name), suite, split, seed)[0] for name in (a, b)])
-        ya, yb = metric_values(ra, sr) > 0, metric_values(rb, sr) > 0
-        bb, cc = int((ya & ~yb).sum()), int((~ya & yb).sum())
+        bb, cc, p, _ = sr_test(metric_values(ra, sr), metric_values(rb, sr), True)
         d_sr, d_topa, d_goa = (interval(metric_values(ra, m), metric_values(rb, m), m.key, seed) for m in (sr, topa, goa))
-        print(f"{seed:>10d} {len(ra):4d} {100 * ya.mean():6.2f} {100 * yb.mean():6.2f} {d_sr:>24s} {bb:3d} / {cc:<3d} "
-              f"{mcnemar_exact(bb, cc):6.3f} {d_topa:>24s} {d_goa:>24s}")
+        print(f"{seed:>10d} {len(ra):4d} {metric_values(ra, sr).mean():6.2f} {metric_values(rb, sr).mean():6.2f} "
+              f"{d_sr:>24s} {int(bb):3d} / {int(cc):<3d} {p:6.3f} {d_topa:>24s} {d_goa:>24s}")
     if len(seeds) > 1:
         ma, mb = seed_averaged(df, a, suite, split, seeds), seed_averaged(df, b, suite, split, seeds)
         m = ma.merge(mb, on=["episode_id", "episode_sha256"], suffixes=("_a", "_b"))
         print(f"{'mean of ' + str(len(seeds)):>10s} {len(m):4d} {m['SR_a'].mean():6.2f} {m['SR_b'].mean():6.2f} "
               f"{interval(m['SR_a'].to_numpy(), m['SR_b'].to_numpy(), 'SR', 'mean'):>24s} {'':>9s} {'':>6s} "
               f"{interval(m['TOPA_a'].to_numpy(), m['TOPA_b'].to_numpy(), 'TOPA', 'mean'):>24s}")
+    spread = seed_spread(df[df["method"].isin([a, b])])
     for name in (a, b):
-        used, arms = seed_arms(df, name, suite, split)
-        if len(used) > 1:
-            rates = [100 * (metric_values(r, sr) > 0).mean() for r in arms]
-            print(f"  {name}: SR over seeds {', '.join(map(str, used))}: "
-                  f"{np.mean(rates):.2f} ± {np.std(rates, ddof=1):.2f} (sd), range {min(rates):.2f}–{max(rates):.2f}")
+        mine = spread[(spread["method"] == name) & (spread["suite"] == suite) & (spread["split"] == split)]
+        if len(mine):
+            print(f"  {name}: SR over seeds {', '.join(map(str, mine['seed']))}: {mine['SR_seeds_mean'].iloc[0]:.2f} "
+                  f"± {mine['SR_seeds_sd'].iloc[0]:.2f} (sd), range {mine['SR_pct'].min():.2f}–{mine['SR_pct'].max():.2f}")
 
 
 def main() -> None:

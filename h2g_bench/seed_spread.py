@@ -27,7 +27,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from h2g_bench.comparisons import METRICS, Arm, mcnemar_exact, paired_bootstrap_diff, select_arm, stable_seed
+from h2g_bench.comparisons import METRICS, Arm, paired_bootstrap_diff, select_arm, stable_seed
+from h2g_bench.comparisons import _sr_test as sr_test
 from h2g_bench.comparisons import _values as metric_values
 from h2g_bench.formats import tex
 
@@ -115,9 +116,8 @@ def seed_spread(df: pd.DataFrame, reference_seed: int = 0) -> pd.DataFrame:
                                             seed=stable_seed("seed spread", method, suite, split, s, metric.key))
                 row[f"{metric.key}_diff"], row[f"{metric.key}_diff_low"], row[f"{metric.key}_diff_high"] = (
                     est.value, est.low, est.high)
-            ya, yb = metric_values(rows, _SR) > 0, metric_values(ref, _SR) > 0
-            row["b"], row["c"] = int((ya & ~yb).sum()), int((~ya & yb).sum())
-            row["p_value"] = mcnemar_exact(row["b"], row["c"])
+            b, c, row["p_value"], _ = sr_test(metric_values(rows, _SR), metric_values(ref, _SR), True)
+            row["b"], row["c"] = int(b), int(c)
             row["SR_seeds_mean"] = float(sr.mean())
             row["SR_seeds_sd"] = float(sr.std(ddof=1))
             out.append(row)
