@@ -147,6 +147,16 @@ def test_committed_rows_score_doing_nothing_zero_and_the_oracle_everything(split
 
 
 def test_every_committed_row_scores_one_dataset():
-    """Rows of two datasets (a half-finished rebuild) must never pool into one leaderboard."""
-    hashes = {r["dataset_hash"] for f in (ROOT / "runs" / "mini").glob("*__seed0.jsonl") for r in _committed_rows(f.name)}
+    """Rows of two datasets (a half-finished rebuild) must never pool into one leaderboard, nor the
+    evaluation seeds' rows into the seed spread: every seed's file counts (the seed-1 and seed-2 rows
+    once named the committed evaluation pack, a dataset of its own hash, beside seed 0's `mini`), and
+    each case was scored on one file, whichever file and seed scored it."""
+    files = sorted((ROOT / "runs" / "mini").glob("*.jsonl"))
+    assert any("__seed1" in f.name for f in files)
+    rows = [r for f in files for r in _committed_rows(f.name)]
+    hashes = {r["dataset_hash"] for r in rows}
     assert len(hashes) == 1, hashes
+    files_of: dict[str, set[str]] = {}
+    for r in rows:
+        files_of.setdefault(r["episode_id"], set()).add(r["episode_sha256"])
+    assert [e for e, h in files_of.items() if len(h) != 1] == []
