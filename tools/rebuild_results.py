@@ -8,6 +8,10 @@ of episode time over 2 workers, from the committed rows). Revision 5's, on a qui
 evaluation data committed, is predicted at about 3 h: training 2 h 17 min with ``--train-jobs 2``, the
 29 runs about 50 min on 2 workers (``benchmarks/training_throughput.py`` and ``benchmarks/run_cost.py``
 re-time every job alone, 2026-12-21); the 4 seed-spread runs added since (``EXTRA_SEEDS``) took 6.5 min.
+Measured whole on 2026-12-24 into an empty ``--stage`` (data cached, nothing else running): training 78.3 min
+with ``--train-jobs 2``, the 33 runs 43.4 min, 2 h 2 min in all, on a day this machine ran the trainings
+1.3–1.8× faster than on 2026-12-21. Every checkpoint hash and every row came out identical to the shipped ones
+(docs/results.md).
 Running the runs beside two trainings (``--only runs`` in another shell, as the revision-5 rebuild did)
 oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9× slower than alone and its episodes up
 to 2.9×, for no gain in total.
