@@ -83,9 +83,10 @@ def paired(runs: Path, a: str, b: str, split: str, suite: str) -> None:
 
     for seed in seeds:
         ra, rb = common_episodes([select_arm(df, Arm(name), suite, split, seed)[0] for name in (a, b)])
-        bb, cc, p, _ = sr_test(metric_values(ra, sr), metric_values(rb, sr), True)
+        sa, sb = metric_values(ra, sr), metric_values(rb, sr)
+        bb, cc, p, _ = sr_test(sa, sb, True)
         d_sr, d_topa, d_goa = (interval(metric_values(ra, m), metric_values(rb, m), m.key, seed) for m in (sr, topa, goa))
-        print(f"{seed:>10d} {len(ra):4d} {metric_values(ra, sr).mean():6.2f} {metric_values(rb, sr).mean():6.2f} "
+        print(f"{seed:>10d} {len(ra):4d} {sa.mean():6.2f} {sb.mean():6.2f} "
               f"{d_sr:>24s} {int(bb):3d} / {int(cc):<3d} {p:6.3f} {d_topa:>24s} {d_goa:>24s}")
     if len(seeds) > 1:
         ma, mb = seed_averaged(df, a, suite, split, seeds), seed_averaged(df, b, suite, split, seeds)
@@ -93,9 +94,9 @@ def paired(runs: Path, a: str, b: str, split: str, suite: str) -> None:
         print(f"{'mean of ' + str(len(seeds)):>10s} {len(m):4d} {m['SR_a'].mean():6.2f} {m['SR_b'].mean():6.2f} "
               f"{interval(m['SR_a'].to_numpy(), m['SR_b'].to_numpy(), 'SR', 'mean'):>24s} {'':>9s} {'':>6s} "
               f"{interval(m['TOPA_a'].to_numpy(), m['TOPA_b'].to_numpy(), 'TOPA', 'mean'):>24s}")
-    spread = seed_spread(df[df["method"].isin([a, b])])
+    spread = seed_spread(df[df["method"].isin([a, b]) & (df["suite"] == suite) & (df["split"] == split)])
     for name in (a, b):
-        mine = spread[(spread["method"] == name) & (spread["suite"] == suite) & (spread["split"] == split)]
+        mine = spread[spread["method"] == name]
         if len(mine):
             print(f"  {name}: SR over seeds {', '.join(map(str, mine['seed']))}: {mine['SR_seeds_mean'].iloc[0]:.2f} "
                   f"± {mine['SR_seeds_sd'].iloc[0]:.2f} (sd), range {mine['SR_pct'].min():.2f}–{mine['SR_pct'].max():.2f}")

@@ -156,7 +156,7 @@ def test_every_committed_row_scores_one_dataset():
     rows = [r for f in files for r in _committed_rows(f.name)]
     hashes = {r["dataset_hash"] for r in rows}
     assert len(hashes) == 1, hashes
-    files_of: dict[str, set[str]] = {}
+    episode_files: dict[str, set[str]] = {}  # episode id → the sha256 of every file that scored it
     for r in rows:
-        files_of.setdefault(r["episode_id"], set()).add(r["episode_sha256"])
-    assert [e for e, h in files_of.items() if len(h) != 1] == []
+        episode_files.setdefault(r["episode_id"], set()).add(r["episode_sha256"])
+    assert [e for e, h in episode_files.items() if len(h) != 1] == []
