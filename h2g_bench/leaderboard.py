@@ -12,7 +12,9 @@ plan did not run to its end is never a success; its TOPA is where the object was
 a row that executed nothing; GOA averages over the rows that produced a plan (its n is reported).
 
 ``seeds.csv`` (and a section of the tables) holds, for every method with rows at several evaluation
-seeds, how far each seed lies from the tables' seed on the same cases (:mod:`h2g_bench.seed_spread`).
+seeds, how far each seed lies from the tables' seed on the same cases (:mod:`h2g_bench.seed_spread`);
+``training_seeds.csv`` (and a section) the claims re-tested with checkpoints trained with another seed,
+rows labelled ``<method>-train-seed<N>`` (:mod:`h2g_bench.training_seeds`).
 
 What is pooled: one CSV row per method, checkpoint hash, evaluation seed, suite and split (and group);
 ``variants`` says how many (checkpoint, seed) sets a method has on that suite and split, so rows of
@@ -375,6 +377,7 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
         raise FileNotFoundError(f"no result rows (*.jsonl) under {runs}; run `h2g-bench run --method NAME` first")
     from h2g_bench.comparisons import compare, render_claims
     from h2g_bench.seed_spread import render_seed_spread, seed_spread
+    from h2g_bench.training_seeds import missing_twins, render_training_seeds, training_seeds
 
     agg = aggregate(df)
     suites = sorted(agg["suite"].unique()) if suite is None else [suite]
@@ -387,6 +390,9 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
     spread = seed_spread(df, reference_seed=TABLE_SEED)
     atomic_write_text(out / "seeds.csv", csv_text(spread))
     written["seeds"] = out / "seeds.csv"
+    retrained = {s: training_seeds(df, s, TABLE_SEED, at_seed0=comps[s]) for s in suites}
+    atomic_write_text(out / "training_seeds.csv", csv_text(pd.concat(retrained.values(), ignore_index=True)))
+    written["training_seeds"] = out / "training_seeds.csv"
     for s in suites:
         md, tex = render_tables(agg, s)
         claims_md, claims_tex = render_claims(comps[s], s)
@@ -394,6 +400,9 @@ def write_leaderboard(runs: str | Path, out: str | Path, suite: str | None = Non
         seeds_md, seeds_tex = render_seed_spread(spread[spread["suite"] == s])
         if seeds_md:
             md, tex = md + "\n" + seeds_md, tex + seeds_tex
+        train_md, train_tex = render_training_seeds(retrained[s], missing_twins(df, s, TABLE_SEED))
+        if train_md:
+            md, tex = md + "\n" + train_md, tex + train_tex
         suffix = "" if len(suites) == 1 else f"_{s}"
         atomic_write_text(out / f"tables{suffix}.md", md)
         atomic_write_text(out / f"tables{suffix}.tex", tex)

@@ -239,3 +239,15 @@ def test_batched_keyframes_are_the_sequential_ones_to_the_last_bits_and_leave_th
     with pytest.raises(Exception, match="not an inference-time"):
         make_method("cosmoh2g", tiny_checkpoint, use_contact_map=False)
     assert make_method("cosmoh2g", tiny_checkpoint, batch_keyframes=True).config.batch_keyframes is True
+
+
+def test_a_checkpoint_records_the_command_a_user_retypes_however_it_was_invoked():
+    """The rebuild compares a retrained checkpoint's command with the shipped one's argument by argument, so
+    ``python -m h2g_bench.cli`` must record what the console script records."""
+    from h2g_bench.learning.fit import command_line
+
+    args = ["train", "--method", "act", "--out", "a b", "--seed", "1"]
+    expected = "h2g-bench train --method act --out 'a b' --seed 1"
+    assert command_line(["/venv/bin/h2g-bench", *args]) == expected
+    assert command_line(["/repo/h2g_bench/cli.py", *args]) == expected
+    assert command_line(["/x/other.py", *args]) == "/x/other.py train --method act --out 'a b' --seed 1"

@@ -33,6 +33,7 @@ LAYERS: dict[str, int] = {
     "h2g_bench.vector_runner": 6,
     # 7 results
     "h2g_bench.leaderboard": 7, "h2g_bench.comparisons": 7, "h2g_bench.seed_spread": 7, "h2g_bench.results_site": 7,
+    "h2g_bench.training_seeds": 7,
     "h2g_bench.episode_viewer": 7,
     # 8 the command line
     "h2g_bench.cli": 8,

@@ -39,6 +39,15 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def command_line(argv: list[str]) -> str:
+    """The command a checkpoint records, as a user retypes it: ``h2g-bench …`` whether it ran as the console
+    script or as ``python -m h2g_bench.cli`` (the rebuild's comparisons read the arguments, not the path)."""
+    entry = Path(argv[0])
+    if entry.name == "h2g-bench" or entry.parts[-2:] == ("h2g_bench", "cli.py"):
+        return "h2g-bench " + " ".join(shlex.quote(a) for a in argv[1:])
+    return " ".join(shlex.quote(a) for a in argv)
+
+
 def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset: str = "cpu",
                overrides: dict[str, Any] | None = None, suite: str = "", split: str = "train", resume: bool = True,
                progress: bool = True, **fit_kwargs: Any) -> dict[str, Any]:
@@ -58,8 +67,7 @@ def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset
     work = out / "train_state"
     prov = {
         "method": method, "preset": preset, "overrides": overrides or {},
-        "command": "h2g-bench " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "h2g-bench"
-        else " ".join(shlex.quote(a) for a in sys.argv),
+        "command": command_line(sys.argv),
         "seed": cfg.seed, "suite": suite, "dataset": ds.name, "dataset_hash": ds.hash, "split": split,
         "split_hash": ds.split_hash(split),
         "episodes": len(episodes), "h2g_bench": __version__, "git_commit": code_commit(),
