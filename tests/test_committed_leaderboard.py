@@ -90,8 +90,14 @@ def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_
         if learned:
             assert cmd[cmd.index("--checkpoint") + 1] == str(ck) and ck.is_relative_to(stage)
             assert (stage / ck.relative_to(stage)).parent.name == "checkpoints"
-        assert ("--checkpoint" in repo_cmd) == (repo_ck is not None)  # only a run's own (the 2-D-flow one)
-    assert sum(c[2] is not None for c in in_repo) == 1
+        assert ("--checkpoint" in repo_cmd) == (repo_ck is not None)  # only a run's own
+    # the runs with a checkpoint of their own: the 2-D-flow Im2Flow2Act and each training-seed twin, on its folder
+    twins = {m: f for m, f, _x in tool.seed_twins(tool.TRAIN)}
+    assert {c[0] for c in in_repo if c[2] is not None} == {"run im2flow2act-2d test",
+                                                           *(f"run {m}-train-seed1 test" for m in twins)}
+    by_label_repo = {label: ck for label, _cmd, ck in in_repo}
+    for m, folder in twins.items():
+        assert by_label_repo[f"run {m}-train-seed1 test"] == Path(folder)
     # the 2-D-flow Im2Flow2Act runs its own checkpoint, the DDPM-50 variant Im2Flow2Act's
     by_label = {label: ck for label, _cmd, ck in staged}
     assert by_label["run im2flow2act-2d test"] == stage / tool.RGBD_TRAIN[0][1]
@@ -160,3 +166,36 @@ def test_every_committed_row_scores_one_dataset():
     for r in rows:
         episode_files.setdefault(r["episode_id"], set()).add(r["episode_sha256"])
     assert [e for e, h in episode_files.items() if len(h) != 1] == []
+
+
+def test_training_seed_twins_are_their_shipped_methods_retrained_with_that_seed():
+    """A ``<method>-train-seed<N>`` row must come from ``<method>``'s own training (same data, preset,
+    overrides and command) with ``--seed N``, and the ``<method>`` rows it is compared with from seed 0:
+    otherwise the training-seed section would compare two configs, not two seeds."""
+    import json
+    import shlex
+
+    from h2g_bench.training_seeds import TWIN
+
+    tool = _rebuild_tool()
+    provenance = {}
+    for p in (ROOT.parent / "methods").glob("*/checkpoints/*/provenance.json"):
+        prov = json.loads(p.read_text())
+        provenance[prov["checkpoint_hash"]] = prov
+    files = [f for f in sorted((ROOT / "runs" / "mini").glob("*.jsonl")) if TWIN.match(f.name.split("__")[0])]
+    assert files, "the committed rows hold training-seed twins (tools/rebuild_results.py TRAINING_SEEDS)"
+    for f in files:
+        label, split, seed = f.name.removesuffix(".jsonl").split("__")
+        base, n = TWIN.match(label)["base"], int(TWIN.match(label)["seed"])
+        twin_ck = {r["checkpoint_hash"] for r in _committed_rows(f.name)}
+        base_ck = {r["checkpoint_hash"] for r in _committed_rows(f"{base}__{split}__{seed}.jsonl")}
+        assert len(twin_ck) == len(base_ck) == 1 and twin_ck != base_ck, f.name
+        twin, shipped = provenance[twin_ck.pop()], provenance[base_ck.pop()]
+        assert (twin["seed"], shipped["seed"]) == (n, 0), f.name
+        for key in ("method", "preset", "dataset_hash", "split_hash"):
+            assert twin[key] == shipped[key], (f.name, key)
+        assert twin["overrides"] == {**shipped["overrides"], "seed": n}, f.name  # --seed is the config's seed
+        args = shlex.split(shipped["command"])
+        expected = [tool.twin_folder(x, n) if prev in ("--out", "--stage1-from") else x
+                    for prev, x in zip(["", *args], args)] + ["--seed", str(n)]
+        assert shlex.split(twin["command"]) == expected, f.name

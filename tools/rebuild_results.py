@@ -11,7 +11,11 @@ re-time every job alone, 2026-12-21); the 4 seed-spread runs added since (``EXTR
 Measured whole on 2026-12-24 into an empty ``--stage`` (data cached, nothing else running): training 78.3 min
 with ``--train-jobs 2``, the 33 runs 43.4 min, 2 h 2 min in all, on a day this machine ran the trainings
 1.3–1.8× faster than on 2026-12-21. Every checkpoint hash and every row came out identical to the shipped ones
-(docs/results.md).
+(docs/results.md). Since then a rebuild also retrains five methods with seed 1 (``TRAINING_SEEDS``) and runs
+them: on 2026-12-24, a slower sitting, those five trainings took 11.5–19.0 min each two at a time (66 min of
+one-core training, 37 min wall as two chains) and their 5 runs 12.3 min (CosmoH2G's and Direct's on one worker
+beside a training), so a whole rebuild is now about 2 h 45 min on a fast day; issue 21's ≤ 2 h is for the
+original 11 checkpoints and 22 runs.
 Running the runs beside two trainings (``--only runs`` in another shell, as the revision-5 rebuild did)
 oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9× slower than alone and its episodes up
 to 2.9×, for no gain in total.
@@ -84,6 +88,37 @@ TRAIN = [
 RGBD_TRAIN_SETS = {"methods/im2flow2act/checkpoints/im2flow2act-cpu-mini": ["--set", "flow=3d"]}
 # and, to report what the 3-D flow gave it, the same method on the 2-D flow (the only flow before revision 4)
 RGBD_TRAIN = [("im2flow2act", "methods/im2flow2act/checkpoints/im2flow2act-2d-cpu-mini", [])]
+# the learned methods also trained with another seed, each into ``<name>-train-seed<N>-cpu-mini`` beside the
+# shipped folder and run as ``<method>-train-seed<N>`` (h2g_bench.training_seeds: the claims re-tested with
+# them). Why these five: CosmoH2G is arm A of every claim, Direct the arm whose seed-0 win it is, and ACT,
+# Track2Act and DiT are the learned baselines the claims table compares it with on SR within a few points;
+# the other learned arms (Diffusion Policy, Im2Flow2Act, the four ablations) would add about 2 h of one-core
+# training per rebuild. Their cost: about 60 min of one-core training (30 min of a rebuild at two jobs),
+# 5 runs, 22 MB of weights.
+TRAINING_SEEDS: dict[int, tuple[str, ...]] = {1: ("cosmoh2g", "direct", "act", "track2act", "dit")}
+
+
+def twin_folder(out: str, seed: int) -> str:
+    """``methods/x/checkpoints/x-cpu-mini`` → ``methods/x/checkpoints/x-train-seed<seed>-cpu-mini``."""
+    folder = Path(out)
+    if not folder.name.endswith("-cpu-mini"):
+        raise ValueError(f"{out}: a shipped folder is named <name>-cpu-mini")
+    return str(folder.with_name(f"{folder.name.removesuffix('-cpu-mini')}-train-seed{seed}-cpu-mini"))
+
+
+def seed_twins(train: list[tuple[str, str, list[str]]]) -> list[tuple[str, str, list[str]]]:
+    """The :data:`TRAINING_SEEDS` trainings: each one's shipped entry of ``train`` with ``--seed N``, into its
+    twin folder, a reused Stage I taken from the twin of the same seed."""
+    out = []
+    for seed, methods in TRAINING_SEEDS.items():
+        for method, folder, extra in train:
+            if method in methods:
+                extra = [twin_folder(x, seed) if prev == "--stage1-from" else x
+                         for prev, x in zip(["", *extra], extra)]
+                out.append((method, twin_folder(folder, seed), [*extra, "--seed", str(seed)]))
+    return out
+
+
 # (method, split, label, --set overrides)
 RUNS = [
     *[(m, s, "", []) for s in ("test", "hand-scale", "viewpoint") for m in ("oracle", "noop", "cosmoh2g")],
@@ -122,12 +157,13 @@ def sh(cmd: list[str], dry: bool, label: str = "", cwd: Path | None = None) -> N
 
 def trained(rev: int) -> list[tuple[str, str, list[str]]]:
     """The checkpoints a rebuild on revision ``rev`` trains, in dependency order."""
-    return TRAIN + (RGBD_TRAIN if rev >= 4 else [])
+    return TRAIN + (RGBD_TRAIN if rev >= 4 else []) + seed_twins(TRAIN)
 
 
 def runs(rev: int) -> list[tuple]:
     """The runs a rebuild on revision ``rev`` executes (the depth comparison needs RGB-D captures)."""
-    return RUNS + (RGBD_RUNS if rev >= 4 else [])
+    twins = [(m, "test", f"{m}-train-seed{extra[-1]}", [], out) for m, out, extra in seed_twins(TRAIN)]
+    return RUNS + (RGBD_RUNS if rev >= 4 else []) + twins
 
 
 def run_seeds(run: tuple) -> tuple[int, ...]:
@@ -304,7 +340,7 @@ def main() -> int:
                 continue
             # jobs are named by their folder (two may train one method); one waits for the checkpoint
             # its --stage1-from names
-            dep = next((Path(o).name for _m, o, _ in TRAIN if o in extra), None)
+            dep = next((Path(o).name for _m, o, _ in trained(rev) if o in extra), None)
             sets = RGBD_TRAIN_SETS.get(out, []) if rev >= 4 else []
             jobs.append((Path(out).name, [*cli, "train", "--method", method, "--config", "cpu", *suite, "--out", out,
                                           "--quiet", *extra, *sets], dep))
