@@ -82,7 +82,7 @@ import numpy as np
 import pandas as pd
 
 from h2g_bench.data.schema import VIEWPOINTS
-from h2g_bench.formats import tex
+from h2g_bench.formats import md_table, tex
 from h2g_bench.metrics import Estimate
 
 ALPHA = 0.05
@@ -569,10 +569,7 @@ def _markdown(comp: pd.DataFrame, suite: str) -> str:
     md.write("| Table | Claim | Verdict | Comparisons |\n|---|---|---|---|\n")
     for table, statement, verdict, votes in _claim_summary(comp):
         md.write(f"| {table} | {statement} | **{verdict}** | {votes} |\n")
-    head = ["#", *_HEAD]
-    md.write("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
-    for i, (_, row) in enumerate(comp.iterrows()):
-        md.write(f"| {i + 1} | " + " | ".join(_row_cells(row)) + " |\n")
+    md.write("\n" + md_table(["#", *_HEAD], [[str(i + 1), *_row_cells(row)] for i, (_, row) in enumerate(comp.iterrows())]))
     notes = [(i + 1, r["note"]) for i, (_, r) in enumerate(comp.iterrows()) if r["note"]]
     if notes:
         md.write("\nNotes (by row #):\n\n")

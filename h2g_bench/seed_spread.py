@@ -30,7 +30,7 @@ import pandas as pd
 from h2g_bench.comparisons import METRICS, Arm, paired_bootstrap_diff, select_arm, stable_seed
 from h2g_bench.comparisons import _sr_test as sr_test
 from h2g_bench.comparisons import _values as metric_values
-from h2g_bench.formats import tex
+from h2g_bench.formats import md_table, tex_table
 
 SEED_COLUMNS = ["method", "suite", "split", "checkpoint_hash", "seed", "reference_seed", "n_seeds", "n_paired",
                 "SR_pct", "TOPA_deg", "SR_diff", "SR_diff_low", "SR_diff_high", "b", "c", "p_value",
@@ -137,25 +137,15 @@ def render_seed_spread(spread: pd.DataFrame) -> tuple[str, str]:
              "not one that another seed would keep.\n\n")
     head = ["Method", "split", "seed", "n", "SR↑ (%)", "ΔSR (points)", "b / c", "p", "TOPA↓ (°)", "ΔTOPA (°)",
             "SR over seeds: mean ± sd"]
-    md.write("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
     lines = []
     for _, r in spread.iterrows():
         ref = int(r["seed"]) == int(r["reference_seed"])
-        line = [str(r["method"]), str(r["split"]), f"{int(r['seed'])}{' (ref.)' if ref else ''}", str(int(r["n_paired"])),
-                f"{r['SR_pct']:.2f}",
-                "—" if ref else f"{r['SR_diff']:+.2f} [{r['SR_diff_low']:+.2f}, {r['SR_diff_high']:+.2f}]",
-                "—" if ref else f"{int(r['b'])} / {int(r['c'])}", "—" if ref else f"{r['p_value']:.3g}",
-                f"{r['TOPA_deg']:.2f}",
-                "—" if ref else f"{r['TOPA_diff']:+.2f} [{r['TOPA_diff_low']:+.2f}, {r['TOPA_diff_high']:+.2f}]",
-                f"{r['SR_seeds_mean']:.2f} ± {r['SR_seeds_sd']:.2f} ({int(r['n_seeds'])} seeds)" if ref else ""]
-        lines.append(line)
-        md.write("| " + " | ".join(line) + " |\n")
-    md.write("\n")
-    t = io.StringIO()
-    t.write(f"\n\\begin{{table}}[t]\\centering\\small\n\\caption{{{tex(title)}}}\n")
-    t.write("\\begin{tabular}{l l r r c c c c c c l}\n\\toprule\n")
-    t.write(" & ".join(tex(h) for h in head) + " \\\\\n\\midrule\n")
-    for line in lines:
-        t.write(" & ".join(tex(x) for x in line) + " \\\\\n")
-    t.write("\\bottomrule\n\\end{tabular}\n\\end{table}\n")
-    return md.getvalue(), t.getvalue()
+        lines.append([str(r["method"]), str(r["split"]), f"{int(r['seed'])}{' (ref.)' if ref else ''}",
+                      str(int(r["n_paired"])), f"{r['SR_pct']:.2f}",
+                      "—" if ref else f"{r['SR_diff']:+.2f} [{r['SR_diff_low']:+.2f}, {r['SR_diff_high']:+.2f}]",
+                      "—" if ref else f"{int(r['b'])} / {int(r['c'])}", "—" if ref else f"{r['p_value']:.3g}",
+                      f"{r['TOPA_deg']:.2f}",
+                      "—" if ref else f"{r['TOPA_diff']:+.2f} [{r['TOPA_diff_low']:+.2f}, {r['TOPA_diff_high']:+.2f}]",
+                      f"{r['SR_seeds_mean']:.2f} ± {r['SR_seeds_sd']:.2f} ({int(r['n_seeds'])} seeds)" if ref else ""])
+    md.write(md_table(head, lines) + "\n")
+    return md.getvalue(), tex_table(title, head, lines, "l l r r c c c c c c l")

@@ -45,7 +45,7 @@ from h2g_bench.comparisons import (
     compare_one,
     select_arm,
 )
-from h2g_bench.formats import tex
+from h2g_bench.formats import md_table, tex_table
 
 TWIN = re.compile(r"^(?P<base>.+)-train-seed(?P<seed>[1-9][0-9]*)$")
 TRAINING_SEED_COLUMNS = ["row", "suite", "train_seed", "claim", "table", "statement", "split", "method_a", "group_a",
@@ -188,25 +188,16 @@ def render_training_seeds(rows: pd.DataFrame,
                 str(r["verdict"]), str(r["verdict_train_seed0"])] for _, r in claim_rows.iterrows()]
     for head, lines in ((head_t, lines_t), (head_c, lines_c)):
         if lines:
-            md.write("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
-            md.write("".join("| " + " | ".join(x) + " |\n" for x in lines) + "\n")
+            md.write(md_table(head, lines) + "\n")
     for n, methods in sorted((missing or {}).items()):
         if methods:
             which = ", ".join(f"`{m}` ({' and '.join(splits)})" for m, splits in methods.items())
             md.write(f"Not re-run at training seed {n}: the comparisons with {which}, which have no rows there "
                      "from a checkpoint of that seed.\n\n")
-    t = io.StringIO()
-    for head, lines, cols, caption in (
-            (head_t, lines_t, "l l r r r r c c r c", "Another training seed: each checkpoint against the shipped one"),
-            (head_c, lines_c, "r l l r r r r c c r l l", "The claims at another training seed")):
-        if not lines:
-            continue
-        t.write(f"\n\\begin{{table}}[t]\\centering\\scriptsize\n\\caption{{{tex(caption)}}}\n")
-        t.write(f"\\resizebox{{\\linewidth}}{{!}}{{%\n\\begin{{tabular}}{{{cols}}}\n\\toprule\n")
-        t.write(" & ".join(tex(h) for h in head) + " \\\\\n\\midrule\n")
-        t.write("".join(" & ".join(tex(x) for x in line) + " \\\\\n" for line in lines))
-        t.write("\\bottomrule\n\\end{tabular}}\n\\end{table}\n")
-    return md.getvalue(), t.getvalue()
+    latex = "".join(tex_table(caption, head, lines, cols, size="scriptsize", fit=True) for head, lines, cols, caption in (
+        (head_t, lines_t, "l l r r r r c c r c", "Another training seed: each checkpoint against the shipped one"),
+        (head_c, lines_c, "r l l r r r r c c r l l", "The claims at another training seed")) if lines)
+    return md.getvalue(), latex
 
 
 __all__ = ["TRAINING_SEED_COLUMNS", "missing_twins", "render_training_seeds", "training_seeds", "twin_label", "twins"]
