@@ -285,3 +285,32 @@ def test_lines_cast_together_find_each_lines_chord_as_when_cast_alone():
     for a, b in zip(together, alone):
         assert (a is None) == (b is None)
         assert a is None or all(np.array_equal(p, q) for p, q in zip(a, b))
+
+
+def test_keep_best_re_aims_go_on_past_a_worse_landing_and_keep_the_nearest(monkeypatch):
+    """GeneratorConfig.hold_keep_best: each re-aim steps from the last landing, a worse one does not end the
+    search, the nearest landing is kept, and a placement that fails ends it (the same aim would fail again)."""
+    import numpy as np
+
+    from h2g_bench.synth import hand_first
+
+    centre = np.zeros(3)
+    landings = iter([np.array([0.03, 0, 0]), np.array([0.002, 0, 0]), np.array([0.02, 0, 0])])
+    aims = []
+
+    def place(_hand, _gtype, _sdf, aim, _x, _z, _spread):
+        aims.append(aim.copy())
+        return next(landings, None), ""
+
+    monkeypatch.setattr(hand_first, "place_hand", place)
+    first = np.array([0.01, 0, 0])  # the first placement landed 10 mm off
+    hg, c = hand_first._reaimed_nearest(None, "tripod", None, centre, None, None, 0.0, "first", first,
+                                        lambda h: h, reaims=6, max_offset=0.0065)
+    # 30 mm (worse: revision 5 would stop here), then 2 mm (within half the bound: the search ends there)
+    assert [round(a[0], 4) for a in aims] == [-0.01, -0.04]
+    assert hg is not None and np.allclose(c, [0.002, 0, 0])
+    landings = iter([np.array([0.03, 0, 0])])  # then a failed placement: the worse landing is not kept
+    aims.clear()
+    hg, c = hand_first._reaimed_nearest(None, "tripod", None, centre, None, None, 0.0, "first", first,
+                                        lambda h: h, reaims=6, max_offset=0.0065)
+    assert len(aims) == 2 and hg == "first" and np.allclose(c, first)

@@ -185,6 +185,12 @@ class GeneratorConfig:
     # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first
     # flip_grasp_tries grasps get a hand, and a hold out of reach is rejected after it was placed.
     hold_reach_screen: bool = False
+    # A placed hold's re-aims (hand_first.placed_hold): how many, and whether one that lands further from the
+    # grasp centre ends them (False, every listed revision) or the search goes on from it and keeps the hold
+    # that landed nearest (True; an experiment, issue 19 item 5). Measured, not adopted (docs/data.md): at 6
+    # re-aims 1.5x the pairs per placed hold, but the same kept episodes per CPU second on mini's 42 objects.
+    hold_reaims: int = 3
+    hold_keep_best: bool = False
     end_pose_candidates: int = 6  # end poses (yaws of a flip, turns of a rotation) tried for reach
     # the hand fit's Jacobian ("numeric": revision 2; "analytic": closed form, see fit_hand)
     hand_fit_jacobian: str = "numeric"
@@ -609,7 +615,7 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
                 continue
         tried += 1
         hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
-                                            cfg.max_centre_offset)
+                                            cfg.max_centre_offset, cfg.hold_reaims, cfg.hold_keep_best)
         if hg is not None:
             used, grasp, why = _hold_usable(obj, O1, k2, grasp, c_obj, arm, rng, cfg)
             if used:

@@ -247,7 +247,8 @@ def place_hand(hand: HandModel, grasp_type: str, sdf: GridSDF, aim: np.ndarray,
 
 
 def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.random.Generator,
-                max_offset: float, reaims: int = 3) -> tuple[HandGrasp | None, Grasp | None, np.ndarray | None, str]:
+                max_offset: float, reaims: int = 3,
+                keep_best: bool = False) -> tuple[HandGrasp | None, Grasp | None, np.ndarray | None, str]:
     """(hand grasp, UMI grasp, the hand's contact centre, "") for a demonstrator holding the region of
     ``grasp`` (an antipodal UMI grasp), or (None, None, None, why not).
 
@@ -258,6 +259,10 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
     the hand's contact centre (:func:`grasp_through`) where an antipodal pair lies there within
     ``max_offset``, else ``grasp`` slid toward it (:func:`~h2g_bench.grasping.snap_grasp_to_contact`). The caller
     checks the centre bound, the table and the reach.
+
+    ``keep_best`` (GeneratorConfig.hold_keep_best, an experiment): a re-aim that lands further from the grasp centre
+    does not end the search; every re-aim steps from the last landing, and the hold that landed nearest is
+    kept. Revision 5 (False) stops at the first re-aim that does not land nearer.
     """
     centre = grasp.T_obj_tcp[:3, 3]
     x0, z = grasp.T_obj_tcp[:3, 0], grasp.T_obj_tcp[:3, 2]
@@ -279,7 +284,9 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
     if c is None:
         return None, None, None, "no contact"
     aim = centre.copy()
-    for _ in range(reaims):
+    if keep_best:
+        hg, c = _reaimed_nearest(hand, grasp_type, obj.sdf, centre, x, z, spread, hg, c, contact, reaims, max_offset)
+    for _ in range(0 if keep_best else reaims):
         miss = centre - c
         if np.linalg.norm(miss) <= 0.5 * max_offset:
             break
@@ -294,6 +301,26 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
         if umi is None or np.linalg.norm(c - slid.T_obj_tcp[:3, 3]) <= max_offset:
             umi = slid
     return hg, umi, c, ""
+
+
+def _reaimed_nearest(hand: HandModel, grasp_type: str, sdf: GridSDF, centre: np.ndarray, x: np.ndarray,
+                     z: np.ndarray, spread: float, hg: HandGrasp, c: np.ndarray, contact, reaims: int,
+                     max_offset: float) -> tuple[HandGrasp, np.ndarray]:
+    """:func:`placed_hold`'s ``keep_best`` search: up to ``reaims`` re-aims, each by how far the last one
+    landed from ``centre``, whether or not it landed nearer; the (hand grasp, contact centre) nearest it."""
+    best, aim, last = (float(np.linalg.norm(centre - c)), hg, c), centre.copy(), c
+    for _ in range(reaims):
+        if best[0] <= 0.5 * max_offset:
+            break
+        aim = aim + (centre - last)
+        hg2, _ = place_hand(hand, grasp_type, sdf, aim, x, z, spread)
+        c2 = None if hg2 is None else contact(hg2)
+        if c2 is None:  # the same aim would fail again
+            break
+        last = c2
+        if np.linalg.norm(centre - c2) < best[0]:
+            best = (float(np.linalg.norm(centre - c2)), hg2, c2)
+    return best[1], best[2]
 
 
 def flip_approaches(R_start: np.ndarray, R_end: np.ndarray, x: np.ndarray, n: int = 36,
