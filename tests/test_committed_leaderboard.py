@@ -92,7 +92,7 @@ def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_
             assert (stage / ck.relative_to(stage)).parent.name == "checkpoints"
         assert ("--checkpoint" in repo_cmd) == (repo_ck is not None)  # only a run's own
     # the runs with a checkpoint of their own: the 2-D-flow Im2Flow2Act and each training-seed twin, on its folder
-    twins = {m: f for m, f, _x in tool.seed_twins(tool.TRAIN)}
+    twins = {m: f for _seed, m, f, _x in tool.seed_twins(tool.TRAIN)}
     assert {c[0] for c in in_repo if c[2] is not None} == {"run im2flow2act-2d test",
                                                            *(f"run {m}-train-seed1 test" for m in twins)}
     by_label_repo = {label: ck for label, _cmd, ck in in_repo}

@@ -304,13 +304,13 @@ def test_keep_best_re_aims_go_on_past_a_worse_landing_and_keep_the_nearest(monke
 
     monkeypatch.setattr(hand_first, "place_hand", place)
     first = np.array([0.01, 0, 0])  # the first placement landed 10 mm off
-    hg, c = hand_first._reaimed_nearest(None, "tripod", None, centre, None, None, 0.0, "first", first,
-                                        lambda h: h, reaims=6, max_offset=0.0065)
+    hg, c = hand_first._reaim(None, "tripod", None, centre, None, None, 0.0, "first", first,
+                                        lambda h: h, reaims=6, max_offset=0.0065, keep_best=True)
     # 30 mm (worse: revision 5 would stop here), then 2 mm (within half the bound: the search ends there)
     assert [round(a[0], 4) for a in aims] == [-0.01, -0.04]
     assert hg is not None and np.allclose(c, [0.002, 0, 0])
     landings = iter([np.array([0.03, 0, 0])])  # then a failed placement: the worse landing is not kept
     aims.clear()
-    hg, c = hand_first._reaimed_nearest(None, "tripod", None, centre, None, None, 0.0, "first", first,
-                                        lambda h: h, reaims=6, max_offset=0.0065)
+    hg, c = hand_first._reaim(None, "tripod", None, centre, None, None, 0.0, "first", first,
+                                        lambda h: h, reaims=6, max_offset=0.0065, keep_best=True)
     assert len(aims) == 2 and hg == "first" and np.allclose(c, first)

@@ -106,17 +106,13 @@ def twin_folder(out: str, seed: int) -> str:
     return str(folder.with_name(f"{folder.name.removesuffix('-cpu-mini')}-train-seed{seed}-cpu-mini"))
 
 
-def seed_twins(train: list[tuple[str, str, list[str]]]) -> list[tuple[str, str, list[str]]]:
-    """The :data:`TRAINING_SEEDS` trainings: each one's shipped entry of ``train`` with ``--seed N``, into its
-    twin folder, a reused Stage I taken from the twin of the same seed."""
-    out = []
-    for seed, methods in TRAINING_SEEDS.items():
-        for method, folder, extra in train:
-            if method in methods:
-                extra = [twin_folder(x, seed) if prev == "--stage1-from" else x
-                         for prev, x in zip(["", *extra], extra)]
-                out.append((method, twin_folder(folder, seed), [*extra, "--seed", str(seed)]))
-    return out
+def seed_twins(train: list[tuple[str, str, list[str]]]) -> list[tuple[int, str, str, list[str]]]:
+    """The :data:`TRAINING_SEEDS` trainings as (seed, method, folder, extra arguments): each one's shipped entry
+    of ``train`` with ``--seed N``, into its twin folder, a reused Stage I taken from the twin of the same seed."""
+    return [(seed, method, twin_folder(folder, seed),
+             [*(twin_folder(x, seed) if prev == "--stage1-from" else x for prev, x in zip(["", *extra], extra)),
+              "--seed", str(seed)])
+            for seed, methods in TRAINING_SEEDS.items() for method, folder, extra in train if method in methods]
 
 
 # (method, split, label, --set overrides)
@@ -157,12 +153,12 @@ def sh(cmd: list[str], dry: bool, label: str = "", cwd: Path | None = None) -> N
 
 def trained(rev: int) -> list[tuple[str, str, list[str]]]:
     """The checkpoints a rebuild on revision ``rev`` trains, in dependency order."""
-    return TRAIN + (RGBD_TRAIN if rev >= 4 else []) + seed_twins(TRAIN)
+    return TRAIN + (RGBD_TRAIN if rev >= 4 else []) + [twin[1:] for twin in seed_twins(TRAIN)]
 
 
 def runs(rev: int) -> list[tuple]:
     """The runs a rebuild on revision ``rev`` executes (the depth comparison needs RGB-D captures)."""
-    twins = [(m, "test", f"{m}-train-seed{extra[-1]}", [], out) for m, out, extra in seed_twins(TRAIN)]
+    twins = [(m, "test", f"{m}-train-seed{seed}", [], out) for seed, m, out, _x in seed_twins(TRAIN)]
     return RUNS + (RGBD_RUNS if rev >= 4 else []) + twins
 
 

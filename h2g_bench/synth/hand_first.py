@@ -283,18 +283,7 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
     c = contact(hg)
     if c is None:
         return None, None, None, "no contact"
-    aim = centre.copy()
-    if keep_best:
-        hg, c = _reaimed_nearest(hand, grasp_type, obj.sdf, centre, x, z, spread, hg, c, contact, reaims, max_offset)
-    for _ in range(0 if keep_best else reaims):
-        miss = centre - c
-        if np.linalg.norm(miss) <= 0.5 * max_offset:
-            break
-        hg2, _ = place_hand(hand, grasp_type, obj.sdf, aim + miss, x, z, spread)
-        c2 = None if hg2 is None else contact(hg2)
-        if c2 is None or np.linalg.norm(centre - c2) >= np.linalg.norm(miss):
-            break
-        hg, c, aim = hg2, c2, aim + miss
+    hg, c = _reaim(hand, grasp_type, obj.sdf, centre, x, z, spread, hg, c, contact, reaims, max_offset, keep_best)
     umi = grasp_through(obj.mesh, obj.sdf, c, x, z)
     if umi is None or np.linalg.norm(c - umi.T_obj_tcp[:3, 3]) > max_offset:
         slid = snap_grasp_to_contact(obj.mesh, obj.sdf, grasp, c)
@@ -303,23 +292,28 @@ def placed_hold(obj, hand: HandModel, grasp_type: str, grasp: Grasp, rng: np.ran
     return hg, umi, c, ""
 
 
-def _reaimed_nearest(hand: HandModel, grasp_type: str, sdf: GridSDF, centre: np.ndarray, x: np.ndarray,
-                     z: np.ndarray, spread: float, hg: HandGrasp, c: np.ndarray, contact, reaims: int,
-                     max_offset: float) -> tuple[HandGrasp, np.ndarray]:
-    """:func:`placed_hold`'s ``keep_best`` search: up to ``reaims`` re-aims, each by how far the last one
-    landed from ``centre``, whether or not it landed nearer; the (hand grasp, contact centre) nearest it."""
+def _reaim(hand: HandModel, grasp_type: str, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: np.ndarray,
+           spread: float, hg: HandGrasp, c: np.ndarray, contact, reaims: int, max_offset: float,
+           keep_best: bool) -> tuple[HandGrasp, np.ndarray]:
+    """:func:`placed_hold`'s re-aims: up to ``reaims``, each by how far the last one landed from ``centre``,
+    until one lands within half of ``max_offset``; the (hand grasp, contact centre) that landed nearest. A
+    placement that fails ends them (the same aim would fail again), and so, unless ``keep_best``, does one
+    that lands no nearer than the last (then the last landing is the nearest)."""
     best, aim, last = (float(np.linalg.norm(centre - c)), hg, c), centre.copy(), c
     for _ in range(reaims):
         if best[0] <= 0.5 * max_offset:
             break
-        aim = aim + (centre - last)
-        hg2, _ = place_hand(hand, grasp_type, sdf, aim, x, z, spread)
+        miss = centre - last
+        hg2, _ = place_hand(hand, grasp_type, sdf, aim + miss, x, z, spread)
         c2 = None if hg2 is None else contact(hg2)
-        if c2 is None:  # the same aim would fail again
+        if c2 is None:
             break
-        last = c2
-        if np.linalg.norm(centre - c2) < best[0]:
-            best = (float(np.linalg.norm(centre - c2)), hg2, c2)
+        d2 = float(np.linalg.norm(centre - c2))
+        if not keep_best and d2 >= np.linalg.norm(miss):
+            break
+        aim, last = aim + miss, c2
+        if d2 < best[0]:
+            best = (d2, hg2, c2)
     return best[1], best[2]
 
 
