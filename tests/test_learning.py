@@ -160,6 +160,36 @@ def test_the_memo_works_in_inference_mode_as_the_samplers_run_it():
         assert torch.equal(_denoise(net, x, ts[0]), expected)
 
 
+def _block_through_modules(b, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """A DiTBlock's arithmetic as its modules compute it (``nn.MultiheadAttention`` choosing its own path)."""
+    s_msa, a_msa, g_msa, s_mlp, a_mlp, g_mlp = b.modulation(c)
+    h = b.norm1(x) * a_msa + s_msa
+    x = x + g_msa * b.attn(h, h, h, need_weights=False)[0]
+    return x + g_mlp * b.mlp(b.norm2(x) * a_mlp + s_mlp)
+
+
+@pytest.mark.parametrize("mode", ["no_grad", "inference_mode"])
+def test_a_blocks_inference_path_gives_the_modules_bits(mode):
+    """Samplers run DiTBlock._inference (the attention's fast-path kernel called directly): it must give
+    the modules' bits, or every committed row of a DiT-based method would move."""
+    net = _random_dit(3)
+    ctx = torch.no_grad if mode == "no_grad" else torch.inference_mode
+    with ctx():
+        for b in net[0].blocks:
+            for shape in ((1, 7, 32), (3, 11, 32)):
+                x, c = torch.randn(*shape), torch.randn(shape[0], 32)
+                assert b._fast_path(x)
+                assert torch.equal(b(x, c), _block_through_modules(b, x, c))
+        copied = copy.deepcopy(net[0].blocks[0])  # a copy's kernels are its own modules, not the original's
+        assert copied._kernels[0] is copied.attn and copied._kernels[1] is copied.mlp[0]
+    # where the attention would not take its fast path, the block runs its modules
+    odd = TokenDenoiser(30, depth=1, heads=3).eval().blocks[0]
+    with torch.no_grad():
+        assert not odd._fast_path(torch.randn(1, 4, 30))
+    net.train()
+    assert not net[0].blocks[0]._fast_path(torch.randn(1, 4, 32))
+
+
 def test_a_memo_entry_answers_only_its_own_anchor_at_its_version():
     lin, memo = torch.nn.Linear(2, 2).eval(), ConditioningMemo()
     params = (lin.weight, lin.bias)

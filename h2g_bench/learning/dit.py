@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 MEMO_ENTRIES = 2048  # per module: DDPM-500 visits 500 steps; a few samplers' steps fit side by side
@@ -126,6 +127,9 @@ class DiTBlock(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, dim))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 6 * dim))
         self.memo = ConditioningMemo()
+        # the submodules _inference reads, as a plain tuple (not registered again): nn.Module's attribute
+        # and Sequential's index lookups cost more than the small kernels they lead to
+        self._kernels = (self.attn, self.mlp[0], self.mlp[2], self.norm1.normalized_shape, self.norm1.eps)
 
     def modulation(self, c: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """adaLN's shift, 1 + scale and gate of the attention and of the MLP, each (B, 1, D): what
@@ -136,10 +140,39 @@ class DiTBlock(nn.Module):
     def forward(self, x: torch.Tensor, c: torch.Tensor, key_padding_mask: torch.Tensor | None = None) -> torch.Tensor:
         mod = self.memo.per_conditioning(self.adaLN_modulation, c, lambda: self.modulation(c))
         s_msa, a_msa, g_msa, s_mlp, a_mlp, g_mlp = mod
+        if key_padding_mask is None and self._fast_path(x):
+            return self._inference(x, mod)
         h = self.norm1(x) * a_msa + s_msa  # modulate(), with 1 + scale precomputed: the same operations
         h = self.attn(h, h, h, key_padding_mask=key_padding_mask, need_weights=False)[0]
         x = x + g_msa * h
         return x + g_mlp * self.mlp(self.norm2(x) * a_mlp + s_mlp)
+
+    def _fast_path(self, x: torch.Tensor) -> bool:
+        """Whether ``self.attn`` would take its fast path on ``x`` (its checks that can differ here; the
+        module's own settings, batch_first, bias, one embedding size, are fixed by ``__init__``)."""
+        attn = self._kernels[0]
+        return (not self.training and not torch.is_grad_enabled() and x.dim() == 3 and attn.num_heads % 2 == 0
+                and x.dtype == attn.in_proj_weight.dtype and torch.backends.mha.get_fastpath_enabled()
+                and not torch.is_autocast_enabled() and not x.is_nested)
+
+    def _inference(self, x: torch.Tensor, mod: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """:meth:`forward` without autograd, as the very kernels the modules call, without their Python.
+
+        A sampler calls a block 1,000-2,000 times a plan on a batch of one, where ``nn.MultiheadAttention``
+        spends longer deciding on its fast path (~20 checks) than the attention takes, and each module call
+        adds its hooks' bookkeeping. In eval mode with grad off and no mask, that fast path is always
+        ``torch._native_multi_head_attention`` with these arguments, and the norms, linears and GELU are
+        ``F.layer_norm`` / ``F.linear`` / ``F.gelu`` of the modules' own weights: the same kernels on the same
+        tensors, so the same bits (tests/test_learning.py checks it against the modules)."""
+        s_msa, a_msa, g_msa, s_mlp, a_mlp, g_mlp = mod
+        attn, fc1, fc2, shape, eps = self._kernels
+        h = F.layer_norm(x, shape, None, None, eps) * a_msa + s_msa
+        h = torch._native_multi_head_attention(h, h, h, attn.embed_dim, attn.num_heads, attn.in_proj_weight,
+                                               attn.in_proj_bias, attn.out_proj.weight, attn.out_proj.bias,
+                                               None, False, True, None)[0]
+        x = x + g_msa * h
+        h = F.linear(F.layer_norm(x, shape, None, None, eps) * a_mlp + s_mlp, fc1.weight, fc1.bias)
+        return x + g_mlp * F.linear(F.gelu(h, approximate="tanh"), fc2.weight, fc2.bias)
 
 
 class FinalLayer(nn.Module):
