@@ -188,7 +188,7 @@ def gallery(df: pd.DataFrame, suite: str, out: Path, dataset: Any, per_method: i
     on what was left out and why."""
     from tqdm import tqdm
 
-    from h2g_bench.registry import make_method
+    from h2g_bench.registry import get_method_class, make_method
     from h2g_bench.render import has_ffmpeg, render_replay
     from h2g_bench.runner import checkpoint_hash_of
 
@@ -212,10 +212,15 @@ def gallery(df: pd.DataFrame, suite: str, out: Path, dataset: Any, per_method: i
         key = (name, json.dumps(settings, sort_keys=True))
         if key not in weights:
             weights[key] = checkpoint_hash_of(make_method(name, **settings))
+        checkpoint = None
         if (row.get("checkpoint_hash") or "") != weights[key]:
-            notes.append(f"{method}: the rows come from weights {row.get('checkpoint_hash')!r}, the installed method "
-                         f"has {weights[key]!r}; no gallery")
-            continue
+            # rows of other shipped weights (a training-seed twin) replay from the folder that holds them
+            find = getattr(get_method_class(name), "shipped_with_hash", None)
+            checkpoint = find(row.get("checkpoint_hash") or "") if find else None
+            if checkpoint is None:
+                notes.append(f"{method}: the rows come from weights {row.get('checkpoint_hash')!r}, the installed "
+                             f"method has {weights[key]!r} and ships no checkpoint with those; no gallery")
+                continue
         ident = json.dumps([method, row.get("checkpoint_hash"), settings, row["episode_id"], int(row["seed"])])
         rel = f"gallery/{method}/{row['episode_id']}-{hashlib.sha256(ident.encode()).hexdigest()[:8]}{ext}"
         meta_path = out / (rel + ".json")
@@ -223,6 +228,7 @@ def gallery(df: pd.DataFrame, suite: str, out: Path, dataset: Any, per_method: i
             replay = json.loads(meta_path.read_text())
         else:
             _, replay = render_replay(dataset, row["episode_id"], name, out / rel, camera=camera,
+                                      checkpoint=None if checkpoint is None else str(checkpoint),
                                       seed=int(row["seed"]), settings=settings)
             replay = {k: v for k, v in replay.items() if isinstance(v, (bool, int, float, str))}
             atomic_write_text(meta_path, json.dumps(replay, sort_keys=True))

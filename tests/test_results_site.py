@@ -54,6 +54,23 @@ def test_the_site_shows_every_method_and_a_gallery_replayed_as_its_rows_ran(site
     assert "Table 2" in html and "<table" in html.split('id="paper"')[1]  # the paper tables, as HTML
 
 
+def test_the_gallery_replays_a_training_seed_twin_from_its_own_weights(smoke, tmp_path):
+    """A twin's rows (``dit-train-seed1``: dit retrained with seed 1) replay from the folder holding the
+    weights they name, not from the method's default checkpoint, and the replay agrees with the row."""
+    from h2g_bench.registry import get_method_class
+
+    folder = get_method_class("dit").checkpoint_dir / "dit-train-seed1-cpu-mini"
+    runs = tmp_path / "runs"
+    run(RunSpec(method="dit", suite="smoke", split="test", seed=0, dataset_root=str(smoke.root),
+                checkpoint=str(folder), label="dit-train-seed1"),
+        episodes=smoke.episode_ids("test")[:1], out=runs, executor="inline", progress=False)
+    index = write_site(runs, tmp_path / "site", suite="smoke", dataset=smoke, gallery_per_method=1, progress=False)
+    html = index.read_text()
+    videos = re.findall(r'src="(gallery/dit-train-seed1/[^"]+)"', html)
+    assert len(videos) == 1 and "no gallery" not in html
+    assert "the replay reached another outcome" not in html
+
+
 def test_a_site_without_rows_of_the_suite_is_an_error_naming_what_to_run(site, tmp_path):
     runs, _, _ = site
     with pytest.raises(SiteError, match="h2g-bench run"):

@@ -122,3 +122,19 @@ def test_every_preset_configures_and_the_small_ones_build(name):
             assert sum(p.numel() for net in m.nets().values() for p in net.parameters()) > 0
     with pytest.raises(ValueError, match="unknown"):
         cls.make_config("cpu", no_such_field=1)
+
+
+def test_every_shipped_folder_is_found_by_the_weights_its_rows_record():
+    """Rows name weights, not folders: the results site replays a row of a training-seed twin from the
+    folder holding those weights, and of no other method's folder beside it (direct, the ablations)."""
+    folders = sorted(p.parent for p in ROOT.glob("methods/*/checkpoints/*/provenance.json"))
+    assert any("-train-seed" in f.name for f in folders)
+    for folder in folders:
+        weights = json.loads((folder / "provenance.json").read_text())["checkpoint_hash"]
+        owner = json.loads((folder / "config.json").read_text())["method"]
+        assert get_method_class(owner).shipped_with_hash(weights) == folder
+        for other in ("cosmoh2g", "direct"):
+            if other != owner:
+                assert get_method_class(other).shipped_with_hash(weights) is None, (other, folder)
+    assert get_method_class("cosmoh2g").shipped_with_hash("0" * 16) is None
+    assert get_method_class("cosmoh2g").shipped_with_hash("") is None

@@ -124,6 +124,24 @@ class LearnedMethod(BaseMethod):
         return cls.checkpoint_dir / f"{cls.name}-cpu-mini"
 
     @classmethod
+    def shipped_with_hash(cls, weights: str) -> Path | None:
+        """The shipped checkpoint folder of this method whose weights hash to ``weights`` (as rows record
+        it), or None: result rows name weights, not folders, and a method ships more than its default
+        (a training-seed twin, ``<name>-train-seed1-cpu-mini``; the ablations sharing a folder)."""
+        if cls.checkpoint_dir is None or not weights:
+            return None
+        for prov in sorted(cls.checkpoint_dir.glob(f"*/{PROVENANCE_FILE}")):
+            folder = prov.parent
+            try:
+                same = json.loads(prov.read_text()).get("checkpoint_hash") == weights
+                same = same and json.loads((folder / CONFIG_FILE).read_text()).get("method") == cls.name
+            except (OSError, ValueError):
+                continue
+            if same and (folder / MODEL_FILE).exists():
+                return folder
+        return None
+
+    @classmethod
     def from_defaults(cls, **overrides: Any) -> LearnedMethod:
         """The checkpoint shipped in the repository (trained with the CPU config on ``mini``)."""
         path = cls.shipped_checkpoint()
