@@ -49,8 +49,8 @@ from h2g_bench.formats import md_table, tex_table
 
 TWIN = re.compile(r"^(?P<base>.+)-train-seed(?P<seed>[1-9][0-9]*)$")
 TRAINING_SEED_COLUMNS = ["row", "suite", "train_seed", "claim", "table", "statement", "split", "method_a", "group_a",
-                         "label_a", "method_b", "group_b", "label_b", "n_paired", "SR_a", "SR_b", "SR_diff",
-                         "SR_diff_low", "SR_diff_high", "b", "c", "p_value", "TOPA_diff", "TOPA_diff_low",
+                         "label_a", "method_b", "group_b", "label_b", "paired", "n_a", "n_b", "n_paired", "SR_a",
+                         "SR_b", "SR_diff", "SR_diff_low", "SR_diff_high", "b", "c", "p_value", "TOPA_diff", "TOPA_diff_low",
                          "TOPA_diff_high", "verdict", "verdict_train_seed0"]
 # the comparison of a twin with its shipped checkpoint, run through compare_one for the same statistics
 _TWIN_CLAIM = "training-seed-twin"
@@ -85,7 +85,7 @@ def _row(kind: str, suite: str, train_seed: int, claim: Claim, comp: Comparison,
     return {"row": kind, "suite": suite, "train_seed": train_seed, "claim": claim.name, "table": claim.table,
             "statement": claim.statement, "split": claim.split, "method_a": comp.a.method, "group_a": comp.a.group,
             "label_a": at_seed.a.method, "method_b": comp.b.method, "group_b": comp.b.group,
-            "label_b": at_seed.b.method, "n_paired": res["n_paired"],
+            "label_b": at_seed.b.method, **{k: res[k] for k in ("paired", "n_a", "n_b", "n_paired")},
             **{k: res[k] for k in ("SR_a", "SR_b", "SR_diff", "SR_diff_low", "SR_diff_high", "b", "c", "p_value",
                                    "TOPA_diff", "TOPA_diff_low", "TOPA_diff_high", "verdict")},
             "verdict_train_seed0": verdict0}
@@ -160,6 +160,11 @@ def _arm(method: str, group: str) -> str:
     return method if not group else f"{method} [{group}]"
 
 
+def _n(r: pd.Series) -> str:
+    """Paired: the episodes both arms ran; unpaired (groups of one method, Tables 7 and 8): each arm's."""
+    return str(int(r["n_paired"])) if r["paired"] else f"{int(r['n_a'])} / {int(r['n_b'])}"
+
+
 def render_training_seeds(rows: pd.DataFrame,
                           missing: dict[int, dict[str, list[str]]] | None = None) -> tuple[str, str]:
     """(Markdown, LaTeX) of :func:`training_seeds`' rows; ``missing``: :func:`missing_twins`."""
@@ -171,7 +176,8 @@ def render_training_seeds(rows: pd.DataFrame,
     md.write("Rows labelled `<method>-train-seed<N>` come from the same method, data and config trained with "
              "`--seed N`; the shipped checkpoints are seed 0. Same episodes, same evaluation seed. Methods "
              "without a checkpoint train nothing and stand for every training seed. Δ = A − B; b / c = "
-             "episodes only A / only B solved; p = exact McNemar, unadjusted.\n\n")
+             "episodes only A / only B solved; p = exact McNemar, unadjusted (between groups of one method, "
+             "Tables 7 and 8: n = episodes of A / of B, Fisher's exact test).\n\n")
     twin_rows = rows[rows["row"] == "twin"]
     head_t = ["Method", "split", "training seed", "n", "SR seed N (%)", "SR seed 0 (%)", "ΔSR (points)", "b / c",
               "p", "ΔTOPA (°)"]
@@ -182,7 +188,7 @@ def render_training_seeds(rows: pd.DataFrame,
     head_c = ["Table", "A", "B", "training seed", "n", "SR A (%)", "SR B (%)", "ΔSR (points)", "b / c", "p",
               "verdict at seed N", "verdict at seed 0"]
     lines_c = [[str(int(r["table"])), _arm(str(r["label_a"]), str(r["group_a"])),
-                _arm(str(r["label_b"]), str(r["group_b"])), str(int(r["train_seed"])), str(int(r["n_paired"])),
+                _arm(str(r["label_b"]), str(r["group_b"])), str(int(r["train_seed"])), _n(r),
                 _num(r["SR_a"]), _num(r["SR_b"]), _diff(r, "SR"),
                 f"{int(r['b'])} / {int(r['c'])}" if np.isfinite(r["b"]) else "–", _p(r["p_value"]),
                 str(r["verdict"]), str(r["verdict_train_seed0"])] for _, r in claim_rows.iterrows()]

@@ -93,11 +93,14 @@ def test_staged_runs_write_outside_the_repository_on_the_staged_checkpoints_and_
         assert ("--checkpoint" in repo_cmd) == (repo_ck is not None)  # only a run's own
     # the runs with a checkpoint of their own: the 2-D-flow Im2Flow2Act and each training-seed twin, on its folder
     twins = {m: f for _seed, m, f, _x in tool.seed_twins(tool.TRAIN)}
-    assert {c[0] for c in in_repo if c[2] is not None} == {"run im2flow2act-2d test",
-                                                           *(f"run {m}-train-seed1 test" for m in twins)}
+    # (CosmoH2G's twin also on the generalisation splits, as CosmoH2G runs there: Tables 7 and 8)
+    twin_runs = {f"run {m}-train-seed1 {split}": m for m in twins for split in tool.own_splits(m)}
+    assert {c[0] for c in in_repo if c[2] is not None} == {"run im2flow2act-2d test", *twin_runs}
+    assert {"run cosmoh2g-train-seed1 hand-scale", "run cosmoh2g-train-seed1 viewpoint"} <= set(twin_runs)
+    assert "run act-train-seed1 hand-scale" not in twin_runs
     by_label_repo = {label: ck for label, _cmd, ck in in_repo}
-    for m, folder in twins.items():
-        assert by_label_repo[f"run {m}-train-seed1 test"] == Path(folder)
+    for label, m in twin_runs.items():
+        assert by_label_repo[label] == Path(twins[m])
     # the 2-D-flow Im2Flow2Act runs its own checkpoint, the DDPM-50 variant Im2Flow2Act's
     by_label = {label: ck for label, _cmd, ck in staged}
     assert by_label["run im2flow2act-2d test"] == stage / tool.RGBD_TRAIN[0][1]

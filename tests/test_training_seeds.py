@@ -82,6 +82,24 @@ def test_a_claim_split_without_twin_rows_is_named_not_guessed():
     assert "`a` (hand-scale)" in md
 
 
+def test_a_claim_between_groups_of_one_method_counts_each_group_and_tests_unpaired():
+    """Tables 7 and 8 compare groups of one method's episodes (adults against children): at another
+    training seed the twin's groups are compared, with each group's episode count and Fisher's test."""
+    claims = (Claim("groups", 7, "adults beat children", "test", "superior",
+                    (Comparison(Arm("a", "who", ("adult",)), Arm("a", "who", ("child",))),), paired=False),)
+    df = _frame()
+    df["who"] = ["adult" if int(e[-3:]) < 12 else "child" for e in df["episode_id"]]
+    out = training_seeds(df, SUITE, claims=claims, n_boot=200)
+    row = out[out["row"] == "claim"].iloc[0]
+    # the twin a-train-seed1 solves 0–13: all 12 adults (0–11), 2 of the 8 children
+    assert (row["label_a"], row["label_b"], bool(row["paired"])) == ("a-train-seed1", "a-train-seed1", False)
+    assert (row["n_a"], row["n_b"], row["n_paired"]) == (12, 8, 0)
+    assert (row["SR_a"], row["SR_b"]) == (100.0, 25.0)
+    assert row["p_value"] == pytest.approx(0.0007224, rel=1e-3)  # Fisher's exact, two-sided: 12/12 against 2/8
+    md, _ = render_training_seeds(out)
+    assert "| 7 | a-train-seed1 [who=adult] | a-train-seed1 [who=child] | 1 | 12 / 8 |" in md
+
+
 def test_no_twins_no_rows_and_no_section():
     df = _frame()
     df = df[~df["method"].str.contains("train-seed")]

@@ -15,7 +15,8 @@ with ``--train-jobs 2``, the 33 runs 43.4 min, 2 h 2 min in all, on a day this m
 them: on 2026-12-24, a slower sitting, those five trainings took 11.5–19.0 min each two at a time (66 min of
 one-core training, 37 min wall as two chains) and their 5 runs 12.3 min (CosmoH2G's and Direct's on one worker
 beside a training), so a whole rebuild is now about 2 h 45 min on a fast day; issue 21's ≤ 2 h is for the
-original 11 checkpoints and 22 runs.
+original 11 checkpoints and 22 runs. The CosmoH2G twin also runs on hand-scale and viewpoint (``own_splits``:
+Tables 7 and 8 at seed 1), 1.8 min on 2 workers.
 Running the runs beside two trainings (``--only runs`` in another shell, as the revision-5 rebuild did)
 oversubscribes the 2 cores: that rebuild's trainings ran 1.7–3.9× slower than alone and its episodes up
 to 2.9×, for no gain in total.
@@ -94,7 +95,7 @@ RGBD_TRAIN = [("im2flow2act", "methods/im2flow2act/checkpoints/im2flow2act-2d-cp
 # Track2Act and DiT are the learned baselines the claims table compares it with on SR within a few points;
 # the other learned arms (Diffusion Policy, Im2Flow2Act, the four ablations) would add about 2 h of one-core
 # training per rebuild. Their cost: about 60 min of one-core training (30 min of a rebuild at two jobs),
-# 5 runs, 22 MB of weights.
+# 7 runs (CosmoH2G's on its three splits), 22 MB of weights.
 TRAINING_SEEDS: dict[int, tuple[str, ...]] = {1: ("cosmoh2g", "direct", "act", "track2act", "dit")}
 
 
@@ -156,9 +157,16 @@ def trained(rev: int) -> list[tuple[str, str, list[str]]]:
     return TRAIN + (RGBD_TRAIN if rev >= 4 else []) + [twin[1:] for twin in seed_twins(TRAIN)]
 
 
+def own_splits(method: str) -> list[str]:
+    """The splits ``method`` runs on under its own name (:data:`RUNS`): a training-seed twin runs on the same
+    ones, so that every claim its seed-0 rows are in (CosmoH2G's Tables 7 and 8 too) is re-tested with it."""
+    return [split for m, split, label, _sets in RUNS if m == method and not label]
+
+
 def runs(rev: int) -> list[tuple]:
     """The runs a rebuild on revision ``rev`` executes (the depth comparison needs RGB-D captures)."""
-    twins = [(m, "test", f"{m}-train-seed{seed}", [], out) for seed, m, out, _x in seed_twins(TRAIN)]
+    twins = [(m, split, f"{m}-train-seed{seed}", [], out) for seed, m, out, _x in seed_twins(TRAIN)
+             for split in own_splits(m)]
     return RUNS + (RGBD_RUNS if rev >= 4 else []) + twins
 
 
