@@ -14,9 +14,10 @@ pipes with :func:`multiprocessing.connection.wait`, and
   burning every task.
 
 Workers are persistent (they keep whatever state the task function caches, e.g. a loaded model) and
-are recycled after ``max_tasks_per_worker`` tasks to bound leaks. Task functions receive a ``begin``
-callback and call it, with a small JSON-able payload, when the part of the task the deadline
-applies to starts (loading a checkpoint is not counted against an episode's time limit).
+are recycled after ``max_tasks_per_worker`` tasks to bound leaks (:data:`MAX_TASKS_PER_WORKER`). A
+recycled worker is told to exit and left to do so while the pool goes on; it is reaped at the end.
+Task functions receive a ``begin`` callback and call it, with a small JSON-able payload, when the part
+of the task the deadline applies to starts (loading a checkpoint is not counted against an episode's time limit).
 """
 
 from __future__ import annotations
@@ -34,6 +35,13 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 SETUP_LIMIT_S = 900.0  # a worker may spend this long before it begins a task (imports, loading a model)
+# Tasks before a worker is replaced. A replacement costs about 4 s of one core (its exit, then imports,
+# the method's load and its first episode's warm-up; cosmoh2g, 2026-12-24) and loses the compiled scenes,
+# so the bound is set above an evaluation split's size (180 test cases): a run recycles no worker. Measured
+# growth over a worker's life is small beside the machine's memory: the oracle 390 → 505 MB over 180 test
+# episodes, cosmoh2g (DDPM-500, its conditioning memo included) 716 MB after 120. The bound (50 before
+# 2026-12-24) is there for plug-in methods that leak.
+MAX_TASKS_PER_WORKER = 200
 
 
 class WorkerStartupError(RuntimeError):
@@ -81,7 +89,7 @@ def _worker_main(conn: Connection, fn: Callable[..., Any], initializer: Callable
 
 def run_isolated(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: Iterable[Any], *, workers: int,
                  hard_limit_s: float, on_failure: Callable[[Any, str, str, Any], Any],
-                 initializer: Callable[[], None] | None = None, max_tasks_per_worker: int = 50,
+                 initializer: Callable[[], None] | None = None, max_tasks_per_worker: int = MAX_TASKS_PER_WORKER,
                  poll_s: float = 0.5, affinity: Callable[[Any], Hashable] | None = None) -> Iterator[Any]:
     """Run ``fn(task, begin)`` for every task on ``workers`` processes; yield results as they finish.
 
@@ -117,6 +125,7 @@ class _Pool:
         self.affinity = affinity
         self.ctx = mp.get_context("spawn")
         self.workers: list[_Worker] = []
+        self.retired: list[_Worker] = []  # told to exit after their last task, reaped by close()
         self.startup_deaths = 0
 
     def busy(self) -> list[_Worker]:
@@ -165,7 +174,7 @@ class _Pool:
             self.startup_deaths = 0
             yield payload if kind == "done" else self.on_failure(task[1], "crashed", payload, w.begin_info)
             if w.done >= self.max_tasks:
-                self.stop(w)  # recycled: bounds whatever a long-lived worker leaks
+                self.retire(w)  # recycled: bounds whatever a long-lived worker leaks
         elif w.process.sentinel in ready and not w.conn.poll():
             yield self.fail(w, "crashed", f"worker process died (exit code {_exitcode(w)})")
         elif w.began_at is not None and now - w.began_at > self.hard_limit_s:
@@ -198,9 +207,27 @@ class _Pool:
         w.conn.close()
         self.workers.remove(w)
 
+    def retire(self, w: _Worker) -> None:
+        """Tell an idle worker to exit and let it, without waiting: its exit (Python's teardown, about a
+        second with torch loaded) overlaps the other workers' tasks and its replacement's start."""
+        with contextlib.suppress(Exception):
+            w.conn.send(None)
+        self.workers.remove(w)
+        self.retired.append(w)
+
     def close(self) -> None:
         for w in list(self.workers):
-            self.stop(w, kill=w.task is not None)
+            if w.task is None:  # idle: ask it to exit, as retire() does, and reap it with the others
+                self.retire(w)
+            else:
+                self.stop(w, kill=True)
+        for w in self.retired:  # they exit in parallel: the slowest one's time, not the sum
+            w.process.join(timeout=5)
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join()
+            w.conn.close()
+        self.retired.clear()
 
 
 def _exitcode(w: _Worker) -> Any:

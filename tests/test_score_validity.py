@@ -175,6 +175,24 @@ def test_the_pool_keeps_each_affinity_group_on_one_worker():
     assert len({pid for _g, pid in pairs}) == 2 and len(pairs) <= 6 + 1, sorted(pairs)
 
 
+def test_the_pool_recycles_a_worker_after_its_tasks_and_reaps_every_one_it_retired():
+    """A worker is replaced after ``max_tasks_per_worker`` tasks (bounding leaks) without losing or
+    repeating a task, and none of the retired workers outlives the pool."""
+    import multiprocessing as mp
+
+    from h2g_bench.process_pool import run_isolated
+
+    tasks = [(0, k) for k in range(7)]
+    out = list(run_isolated(_where, tasks, workers=1, hard_limit_s=30.0, max_tasks_per_worker=3,
+                            on_failure=lambda task, status, msg, info: pytest.fail(msg)))
+    assert sorted(t for t, _pid in out) == tasks
+    by_pid: dict[int, int] = {}
+    for _t, pid in out:
+        by_pid[pid] = by_pid.get(pid, 0) + 1
+    assert sorted(by_pid.values()) == [1, 3, 3]
+    assert not mp.active_children()
+
+
 def _where(task, begin):
     import os
 
