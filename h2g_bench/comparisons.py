@@ -492,25 +492,33 @@ def compare(df: pd.DataFrame, suite: str, seed: int = 0, claims: Sequence[Claim]
 _BETTER = {"GOA": "lower", "TS": "higher", "TOPA": "lower"}
 
 
-def _num(x: float, digits: int) -> str:
+# The text of a comparison's cells, shared by the claims table and the training-seed section
+# (h2g_bench.training_seeds), which shows the same statistics of other rows.
+def num_text(x: float, digits: int = 1) -> str:
     return f"{x:.{digits}f}" if np.isfinite(x) else "–"
 
 
-def _interval(row: pd.Series, key: str, digits: int) -> str:
+def interval_text(row: pd.Series, key: str, digits: int) -> str:
+    """``key``'s A − B difference and 95% interval, e.g. ``+4.4 [-3.3, +12.2]``."""
     v, lo, hi = row[f"{key}_diff"], row[f"{key}_diff_low"], row[f"{key}_diff_high"]
     if not np.isfinite(v):
         return "–"
     return f"{v:+.{digits}f} [{lo:+.{digits}f}, {hi:+.{digits}f}]"
 
 
-def _p(x: float) -> str:
+def p_text(x: float) -> str:
     if not np.isfinite(x):
         return "–"
     return f"{x:.2g}" if x < 0.001 else f"{x:.3f}"
 
 
-def _arm_text(method: str, group: str) -> str:
+def arm_text(method: str, group: str) -> str:
     return method if not group else f"{method} [{group}]"
+
+
+def n_text(row: pd.Series) -> str:
+    """Paired: the episodes both arms ran; unpaired (groups of one method, Tables 7 and 8): each arm's."""
+    return str(int(row["n_paired"])) if row["paired"] else f"{int(row['n_a'])} / {int(row['n_b'])}"
 
 
 def _sr_verdict_text(row: pd.Series) -> str:
@@ -522,12 +530,12 @@ def _sr_verdict_text(row: pd.Series) -> str:
 
 def _row_cells(row: pd.Series) -> list[str]:
     """The cells of one comparison, shared by the Markdown and the LaTeX table."""
-    n = str(row["n_paired"]) if row["paired"] else f"{row['n_a']} / {row['n_b']}"
     bc = f"{int(row['b'])} / {int(row['c'])}" if np.isfinite(row["b"]) else "–"
-    return [f"{row['table']}", _arm_text(row["method_a"], row["group_a"]), _arm_text(row["method_b"], row["group_b"]),
-            "paired" if row["paired"] else "unpaired", n, _num(row["SR_a"], 1), _num(row["SR_b"], 1),
-            _interval(row, "SR", 1), bc, f"{row['test'] or '–'} {_p(row['p_value'])}", _p(row["p_holm"]),
-            _sr_verdict_text(row), _interval(row, "GOA", 2), _interval(row, "TS", 3), _interval(row, "TOPA", 2),
+    return [f"{row['table']}", arm_text(row["method_a"], row["group_a"]), arm_text(row["method_b"], row["group_b"]),
+            "paired" if row["paired"] else "unpaired", n_text(row), num_text(row["SR_a"]), num_text(row["SR_b"]),
+            interval_text(row, "SR", 1), bc, f"{row['test'] or '–'} {p_text(row['p_value'])}", p_text(row["p_holm"]),
+            _sr_verdict_text(row), interval_text(row, "GOA", 2), interval_text(row, "TS", 3),
+            interval_text(row, "TOPA", 2),
             f"{row['verdict_GOA']} / {row['verdict_TS']} / {row['verdict_TOPA']}"]
 
 

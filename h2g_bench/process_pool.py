@@ -200,11 +200,7 @@ class _Pool:
                 w.process.kill()
             else:
                 w.conn.send(None)
-        w.process.join(timeout=5)
-        if w.process.is_alive():
-            w.process.kill()
-            w.process.join()
-        w.conn.close()
+        _reap(w)
         self.workers.remove(w)
 
     def retire(self, w: _Worker) -> None:
@@ -222,12 +218,17 @@ class _Pool:
             else:
                 self.stop(w, kill=True)
         for w in self.retired:  # they exit in parallel: the slowest one's time, not the sum
-            w.process.join(timeout=5)
-            if w.process.is_alive():
-                w.process.kill()
-                w.process.join()
-            w.conn.close()
+            _reap(w)
         self.retired.clear()
+
+
+def _reap(w: _Worker) -> None:
+    """Wait for a worker told to exit (or killed), killing it if it has not within 5 s; close its pipe."""
+    w.process.join(timeout=5)
+    if w.process.is_alive():
+        w.process.kill()
+        w.process.join()
+    w.conn.close()
 
 
 def _exitcode(w: _Worker) -> Any:

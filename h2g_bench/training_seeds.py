@@ -41,8 +41,13 @@ from h2g_bench.comparisons import (
     Arm,
     Claim,
     Comparison,
+    arm_text,
     compare,
     compare_one,
+    interval_text,
+    n_text,
+    num_text,
+    p_text,
     select_arm,
 )
 from h2g_bench.formats import md_table, tex_table
@@ -143,28 +148,6 @@ def training_seeds(df: pd.DataFrame, suite: str, seed: int = 0, claims: Sequence
     return pd.DataFrame(out, columns=TRAINING_SEED_COLUMNS)
 
 
-def _num(x: float, digits: int = 1) -> str:
-    return f"{x:.{digits}f}" if np.isfinite(x) else "–"
-
-
-def _diff(r: pd.Series, key: str) -> str:
-    v, lo, hi = r[f"{key}_diff"], r[f"{key}_diff_low"], r[f"{key}_diff_high"]
-    return f"{v:+.1f} [{lo:+.1f}, {hi:+.1f}]" if np.isfinite(v) else "–"
-
-
-def _p(x: float) -> str:
-    return "–" if not np.isfinite(x) else (f"{x:.2g}" if x < 0.001 else f"{x:.3f}")
-
-
-def _arm(method: str, group: str) -> str:
-    return method if not group else f"{method} [{group}]"
-
-
-def _n(r: pd.Series) -> str:
-    """Paired: the episodes both arms ran; unpaired (groups of one method, Tables 7 and 8): each arm's."""
-    return str(int(r["n_paired"])) if r["paired"] else f"{int(r['n_a'])} / {int(r['n_b'])}"
-
-
 def render_training_seeds(rows: pd.DataFrame,
                           missing: dict[int, dict[str, list[str]]] | None = None) -> tuple[str, str]:
     """(Markdown, LaTeX) of :func:`training_seeds`' rows; ``missing``: :func:`missing_twins`."""
@@ -182,15 +165,15 @@ def render_training_seeds(rows: pd.DataFrame,
     head_t = ["Method", "split", "training seed", "n", "SR seed N (%)", "SR seed 0 (%)", "ΔSR (points)", "b / c",
               "p", "ΔTOPA (°)"]
     lines_t = [[str(r["label_a"]), str(r["split"]), str(int(r["train_seed"])), str(int(r["n_paired"])),
-                _num(r["SR_a"]), _num(r["SR_b"]), _diff(r, "SR"), f"{int(r['b'])} / {int(r['c'])}", _p(r["p_value"]),
-                _diff(r, "TOPA")] for _, r in twin_rows.iterrows()]
+                num_text(r["SR_a"]), num_text(r["SR_b"]), interval_text(r, "SR", 1), f"{int(r['b'])} / {int(r['c'])}",
+                p_text(r["p_value"]), interval_text(r, "TOPA", 1)] for _, r in twin_rows.iterrows()]
     claim_rows = rows[rows["row"] == "claim"]
     head_c = ["Table", "A", "B", "training seed", "n", "SR A (%)", "SR B (%)", "ΔSR (points)", "b / c", "p",
               "verdict at seed N", "verdict at seed 0"]
-    lines_c = [[str(int(r["table"])), _arm(str(r["label_a"]), str(r["group_a"])),
-                _arm(str(r["label_b"]), str(r["group_b"])), str(int(r["train_seed"])), _n(r),
-                _num(r["SR_a"]), _num(r["SR_b"]), _diff(r, "SR"),
-                f"{int(r['b'])} / {int(r['c'])}" if np.isfinite(r["b"]) else "–", _p(r["p_value"]),
+    lines_c = [[str(int(r["table"])), arm_text(str(r["label_a"]), str(r["group_a"])),
+                arm_text(str(r["label_b"]), str(r["group_b"])), str(int(r["train_seed"])), n_text(r),
+                num_text(r["SR_a"]), num_text(r["SR_b"]), interval_text(r, "SR", 1),
+                f"{int(r['b'])} / {int(r['c'])}" if np.isfinite(r["b"]) else "–", p_text(r["p_value"]),
                 str(r["verdict"]), str(r["verdict_train_seed0"])] for _, r in claim_rows.iterrows()]
     for head, lines in ((head_t, lines_t), (head_c, lines_c)):
         if lines:
