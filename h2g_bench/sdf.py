@@ -2,7 +2,7 @@
 
 Hand placement in the generator, the grasp sampler's collision check and the penetration loss
 L_pen of the paper's Eq. 3 all need many signed-distance queries; exact mesh queries cost ~20 µs a
-point, the grid costs ~0.2 µs after a one-off build (~0.2 s per object at 2 mm).
+point, the grid costs ~0.2 µs after a one-off build (~0.1 s per object at 2 mm, median).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from collections import OrderedDict
 import numpy as np
 import trimesh
 from scipy import ndimage
+
+from h2g_bench.surface_voxels import voxelize_surface
 
 try:  # map_coordinates' own C routine, without the wrapper's checks and dispatch (~40 % of a query)
     from scipy.ndimage import _nd_image
@@ -57,7 +59,8 @@ def shared_sdf(mesh: trimesh.Trimesh, pitch: float = 0.002, margin: float = 0.03
 class GridSDF:
     def __init__(self, mesh: trimesh.Trimesh, pitch: float = 0.002, margin: float = 0.03):
         self.pitch = float(pitch)
-        vg = mesh.voxelized(self.pitch).fill()  # surface voxels + flood-filled interior
+        # surface voxels (mesh.voxelized's, bit for bit, without its edge sort) + flood-filled interior
+        vg = voxelize_surface(mesh, self.pitch).fill()
         occ = np.asarray(vg.matrix, dtype=bool)
         pad = int(np.ceil(margin / self.pitch))
         inside = np.pad(occ, pad)

@@ -315,3 +315,60 @@ def test_a_whole_hands_points_are_remembered_read_only_and_are_the_forward_kinem
     for x in np.linspace(0, 1, H.HAND_MEMO + 5):
         hand.points(H.HandPose({**poses[0].angles, "index": np.array([x, 0.3, 0.1, 0.0])}))
     assert len(hand._hand_memo) == H.HAND_MEMO
+
+
+def _voxel_test_meshes():
+    """Every procedural family once (slivers, fans, large flat faces: each of the subdivision's
+    templates), primitives with edges ~100 pitches long, a mesh with an unreferenced vertex, and two
+    committed evaluation object (the one whose grid costs most)."""
+    from h2g_bench.synth.eval_packs import committed_pack
+    from h2g_bench.synth.objects import FAMILIES
+
+    meshes = {}
+    for category, families in FAMILIES.items():
+        for name, make in families.items():
+            mesh = make(np.random.default_rng(len(meshes)))
+            mesh.merge_vertices()
+            meshes[f"{category}/{name}"] = mesh
+    meshes["box"] = trimesh.creation.box((0.21, 0.05, 0.12))
+    meshes["cylinder"] = trimesh.creation.cylinder(0.03, 0.08, sections=48)  # slivers: two long edges each
+    meshes["icosphere"] = trimesh.creation.icosphere(2, 0.05)
+    loose = trimesh.creation.box((0.04, 0.05, 0.06))
+    meshes["unreferenced vertex"] = trimesh.Trimesh(np.vstack([loose.vertices, [[0.09, 0.0, 0.0]]]), loose.faces,
+                                                    process=False)
+    pack = committed_pack("mini-g5-seed0")
+    if pack is not None:
+        for oid in ("test-022",):
+            meshes[oid] = trimesh.load(pack / "objects" / oid / "mesh.obj", force="mesh")
+    return meshes
+
+
+def test_surface_voxels_without_the_edge_sort_are_trimeshs_voxelisation_bit_for_bit(monkeypatch):
+    """``surface_voxels.voxelize_surface`` subdivides each face on its own instead of the whole mesh with
+    its edges deduplicated: the same occupied cells and transform as ``mesh.voxelized`` (trimesh 5.2.5's
+    subdivision), at the grid SDF's pitch and a coarser one, and the same grid SDF; and where trimesh
+    gives up (an edge still long after ``max_iter`` rounds) so does it."""
+    from h2g_bench.surface_voxels import voxelize_surface
+
+    meshes = _voxel_test_meshes()
+    assert len(meshes) >= 20
+    for name, mesh in meshes.items():
+        for pitch in (0.002, 0.0035) if name in ("box", "icosphere", "unreferenced vertex") else (0.002,):
+            ref, got = mesh.voxelized(pitch), voxelize_surface(mesh, pitch)
+            assert got.matrix.shape == ref.matrix.shape and np.array_equal(got.matrix, ref.matrix), (name, pitch)
+            assert got.transform.tobytes() == ref.transform.tobytes(), (name, pitch)
+    import h2g_bench.sdf as sdf_module
+
+    for name in ("test-022",) if "test-022" in meshes else ("box",):  # the grid SDF: the same distances
+        if name in meshes:
+            fast = GridSDF(meshes[name])
+            monkeypatch.setattr(sdf_module, "voxelize_surface", lambda mesh, pitch: mesh.voxelized(pitch))
+            ref = GridSDF(meshes[name])
+            monkeypatch.undo()
+            assert fast.values.tobytes() == ref.values.tobytes() and fast.origin.tobytes() == ref.origin.tobytes()
+    box = meshes["box"]  # its 24 cm face diagonals need 9 rounds at 2 mm (bound 1 mm)
+    for max_iter in (3, 8):  # 3: found before any round (an edge over 2^3 bounds); 8: after the last round
+        with pytest.raises(ValueError, match="max_iter exceeded"):
+            box.voxelized(0.002, max_iter=max_iter)
+        with pytest.raises(ValueError, match="max_iter exceeded"):
+            voxelize_surface(box, 0.002, max_iter=max_iter)

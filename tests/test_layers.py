@@ -16,7 +16,7 @@ LAYERS: dict[str, int] = {
     "h2g_bench.plan": 0, "h2g_bench.sdf": 0, "h2g_bench.vcs": 0, "h2g_bench.process_pool": 0,
     "h2g_bench.seeding": 0, "h2g_bench.cache": 0, "h2g_bench.formats": 0, "h2g_bench.grasping": 0,
     "h2g_bench.manipulation": 0, "h2g_bench.numeric_platform": 0, "h2g_bench.batched_map": 0,
-    "h2g_bench.raycast": 0,
+    "h2g_bench.raycast": 0, "h2g_bench.surface_voxels": 0,
     "h2g_bench.sim.scene_constants": 0,  # the table's and scene's dimensions: facts, not simulation
     # 1 the dataset format, the method API and what a row means
     "h2g_bench.data": 1, "h2g_bench.registry": 1, "h2g_bench.scoring": 1, "h2g_bench.run_files": 1,
