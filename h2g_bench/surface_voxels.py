@@ -5,7 +5,8 @@ shorter than half a pitch (``remesh.subdivide_to_size``) and rounding every vert
 round it deduplicates all the mesh's edges by sorting them (hashing, ``argsort``, ``unique``), and that
 sort is most of a grid SDF's build (1.6 of 1.7 s for evaluation object test-022, whose faces are long
 slivers): a cost every generated object and every method's first plan on an object pays. On `mini`'s 82
-objects a grid SDF took 0.32 s (mean) with trimesh's voxels and takes 0.15 s with these, the same values.
+objects a grid SDF took 0.29 s (mean; median 0.22 s) with trimesh's voxels and takes 0.09 s (0.08 s) with
+these, the same values; the voxels alone 4–5× faster.
 
 The voxels depend only on the *set* of vertex coordinates the subdivision produces, and that set does
 not need the sort: an edge is split when its own length exceeds the bound, at the midpoint of its own
@@ -40,9 +41,17 @@ _TWO = np.array([[[[3 + j, (j + 1) % 3, 3 + (j + 1) % 3], [j, 3 + j, (j + 2) % 3
 _THREE = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
 
 
+def _squared_norms(d: np.ndarray) -> np.ndarray:
+    """``(d ** 2).sum(axis=1)`` of (n, 3) differences, as trimesh computes edge lengths and the quad
+    diagonals: NumPy sums a row of three as (x + y) + z, which the columns give without the reduction's
+    per-row overhead (the test against trimesh's grids checks the bits)."""
+    d = d * d
+    return (d[:, 0] + d[:, 1]) + d[:, 2]
+
+
 def _edge_lengths(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """trimesh's edge length, on (n, 3) arrays as it computes it (so the same reduction order)."""
-    return ((a - b) ** 2).sum(axis=1) ** 0.5
+    """trimesh's edge length of (n, 3) end points."""
+    return _squared_norms(a - b) ** 0.5
 
 
 def _split_faces(tri: np.ndarray, mid: np.ndarray, split: np.ndarray) -> np.ndarray:
@@ -50,8 +59,8 @@ def _split_faces(tri: np.ndarray, mid: np.ndarray, split: np.ndarray) -> np.ndar
     (n, 3, 3), per edge, and which edges are long (n, 3) → the sub-faces (m, 3, 3). Faces are grouped
     by template, so each group is one plain gather."""
     pts = np.concatenate([tri, mid], axis=1)  # (n, 6, 3): corners, then midpoints
-    count = split.sum(axis=1)
-    out = [pts[count == 3][:, _THREE].reshape(-1, 3, 3)]
+    count = split[:, 0].astype(int) + split[:, 1] + split[:, 2]
+    out = [np.take(pts[count == 3], _THREE, axis=1).reshape(-1, 3, 3)]
     for n_long, templates in ((1, _ONE), (2, _TWO)):
         sel = count == n_long
         if not sel.any():
@@ -64,11 +73,11 @@ def _split_faces(tri: np.ndarray, mid: np.ndarray, split: np.ndarray) -> np.ndar
             r = np.arange(len(j))
             a, c = t[r, j], t[r, (j + 2) % 3]
             p, q = t[r, 3 + j], t[r, 3 + (j + 1) % 3]
-            use_aq = ((a - q) ** 2).sum(axis=1) <= ((p - c) ** 2).sum(axis=1)
+            use_aq = _squared_norms(a - q) <= _squared_norms(p - c)
             key = 2 * j + use_aq
         flat = templates.reshape(-1, *templates.shape[-2:])
         for k in np.unique(key):
-            out.append(t[key == k][:, flat[k]].reshape(-1, 3, 3))
+            out.append(np.take(t[key == k], flat[k], axis=1).reshape(-1, 3, 3))
     return np.concatenate(out)
 
 
@@ -84,7 +93,7 @@ def surface_hits(vertices: np.ndarray, faces: np.ndarray, pitch: float, max_iter
     tri = vertices[faces]
     # each round halves a long edge, so an input edge over 2^max_iter bounds (by far more than rounding)
     # is still long after the last round: trimesh raises then, after all the rounds' work; so does this, before
-    if len(tri) and _edge_lengths(tri.reshape(-1, 3), tri[:, _NEXT].reshape(-1, 3)).max() > \
+    if len(tri) and _edge_lengths(tri.reshape(-1, 3), np.take(tri, _NEXT, axis=1).reshape(-1, 3)).max() > \
             max_edge * 2.0 ** max_iter * (1.0 + 1e-6):
         raise ValueError("max_iter exceeded!")
     # a midpoint lies between its ends coordinate by coordinate (fl((a + b) / 2) is within [a, b]) and
@@ -101,14 +110,15 @@ def surface_hits(vertices: np.ndarray, faces: np.ndarray, pitch: float, max_iter
     # midpoints of the long edges; a face whose edges are all short leaves the work
     mark(vertices)
     for i in range(max_iter + 1):
-        long_edge = (_edge_lengths(tri.reshape(-1, 3), tri[:, _NEXT].reshape(-1, 3)) > max_edge).reshape(-1, 3)
-        active = long_edge.any(axis=1)
+        ends = np.take(tri, _NEXT, axis=1)  # each edge's second corner
+        long_edge = (_edge_lengths(tri.reshape(-1, 3), ends.reshape(-1, 3)) > max_edge).reshape(-1, 3)
+        active = long_edge[:, 0] | long_edge[:, 1] | long_edge[:, 2]
         if not active.any():
             break
         if i >= max_iter:
             raise ValueError("max_iter exceeded!")
-        tri, long_edge = tri[active], long_edge[active]
-        mid = (tri + tri[:, _NEXT]) / 2.0  # the midpoint of every edge, as mean() of its two ends
+        tri, ends, long_edge = tri[active], ends[active], long_edge[active]
+        mid = (tri + ends) / 2.0  # the midpoint of every edge, as mean() of its two ends
         mark(mid[long_edge])
         tri = _split_faces(tri, mid, long_edge)
     return np.argwhere(grid) + low
