@@ -26,6 +26,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 import traceback
 from collections import deque
@@ -242,10 +243,13 @@ def _exitcode(w: _Worker) -> Any:
 
 def single_threaded() -> None:
     """A worker process's initialiser: one thread for OpenMP and torch, because the processes are the
-    parallelism (n workers × n threads on n cores would oversubscribe them)."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    with contextlib.suppress(Exception):
-        import torch
+    parallelism (n workers × n threads on n cores would oversubscribe them).
 
-        torch.set_num_threads(1)
+    torch is not imported for it: a method that needs torch imports it later, and torch then takes its
+    thread count from OMP_NUM_THREADS (a test checks it is 1); a worker of a method without torch (the
+    oracle, noop, retargeting, generation) saves ~2 s of imports and ~1 s of teardown."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    if "torch" in sys.modules:  # already loaded (a fork of a process that had it): its pool is set up
+        with contextlib.suppress(Exception):
+            sys.modules["torch"].set_num_threads(1)
 

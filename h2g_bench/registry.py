@@ -26,12 +26,21 @@ from h2g_bench.plan import GripperPlan
 
 ENTRY_POINT_GROUP = "h2g_bench.methods"
 
-# Built-in methods, imported lazily so that `h2g-bench --help` stays fast.
-BUILTIN_MODULES = ("h2g_bench.methods.oracle", "h2g_bench.methods.retarget", "h2g_bench.methods.computed",
-                   "h2g_bench.methods.mimicfunc", "h2g_bench.methods.flowaction3d",
-                   "h2g_bench.methods.cosmoh2g", "h2g_bench.methods.dit", "h2g_bench.methods.diffusion_policy",
-                   "h2g_bench.methods.act", "h2g_bench.methods.track2act", "h2g_bench.methods.im2flow2act",
-                   "h2g_bench.methods.noop", "h2g_bench.methods.oracle_tracker")
+# Built-in methods by name, with the module that registers each: resolving one imports only its module,
+# so a run of `oracle` or `noop` (and its workers) never loads torch (~2 s a process, and ~1 s more at
+# its exit). tests/test_registry.py checks that each module registers exactly the names listed here.
+BUILTIN_METHODS: dict[str, str] = {
+    "oracle": "h2g_bench.methods.oracle", "retarget": "h2g_bench.methods.retarget",
+    "computed": "h2g_bench.methods.computed", "mimicfunc": "h2g_bench.methods.mimicfunc",
+    "3dflowaction": "h2g_bench.methods.flowaction3d",
+    **{name: "h2g_bench.methods.cosmoh2g" for name in ("cosmoh2g", "cosmoh2g-matrix", "cosmoh2g-no-contact-map",
+                                                        "cosmoh2g-no-end-action", "cosmoh2g-quat", "direct")},
+    "dit": "h2g_bench.methods.dit", "diffusion-policy": "h2g_bench.methods.diffusion_policy",
+    "act": "h2g_bench.methods.act", "track2act": "h2g_bench.methods.track2act",
+    "im2flow2act": "h2g_bench.methods.im2flow2act", "noop": "h2g_bench.methods.noop",
+    "oracle-tracker": "h2g_bench.methods.oracle_tracker",
+}
+BUILTIN_MODULES = tuple(dict.fromkeys(BUILTIN_METHODS.values()))
 
 
 @runtime_checkable
@@ -214,6 +223,10 @@ def get_method_class(name: str) -> type:
             return getattr(importlib.import_module(mod), attr)
         except (ImportError, AttributeError) as e:
             raise UnknownMethodError(f"cannot import method '{name}': {e}") from e
+    if name in BUILTIN_METHODS and name not in _REGISTRY:  # a built-in: its own module only
+        importlib.import_module(BUILTIN_METHODS[name])
+    if name in _REGISTRY:  # built-ins are registered first, so a plug-in cannot shadow one (as in discover)
+        return _REGISTRY[name]
     methods = discover()
     if name not in methods:
         raise UnknownMethodError(f"unknown method '{name}'; known methods: {', '.join(sorted(methods))}")

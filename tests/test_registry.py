@@ -13,6 +13,42 @@ def test_builtin_methods_are_found():
     assert get_method_class("oracle").name == "oracle"
 
 
+def test_each_builtin_module_registers_exactly_the_names_the_lazy_table_gives_it():
+    """``registry.BUILTIN_METHODS`` lets a name be resolved by importing its module alone; the table must
+    say what the modules register. Checked in a fresh process, each module imported alone."""
+    import json
+    import subprocess
+
+    code = textwrap.dedent("""
+        import importlib, json
+        from h2g_bench import registry
+        out = {}
+        for mod in registry.BUILTIN_MODULES:
+            before = set(registry._REGISTRY)
+            importlib.import_module(mod)
+            out.update({name: mod for name in set(registry._REGISTRY) - before})
+        print(json.dumps(out))
+    """)
+    found = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+    assert found == registry.BUILTIN_METHODS
+
+
+def test_resolving_a_method_without_networks_imports_no_torch():
+    """`h2g-bench run --method oracle` (and every worker of it) resolves the name without importing the
+    learned methods' modules, so torch is never loaded; a learned method still resolves as before."""
+    import subprocess
+
+    code = textwrap.dedent("""
+        import sys
+        from h2g_bench.registry import get_method_class, make_method
+        for name in ("oracle", "noop", "retarget", "computed", "mimicfunc", "oracle-tracker"):
+            make_method(name)
+        assert "torch" not in sys.modules, [m for m in sys.modules if m.startswith("h2g_bench.methods")]
+        assert get_method_class("cosmoh2g-quat").name == "cosmoh2g-quat" and "torch" in sys.modules
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 def test_unknown_name_lists_the_known_ones():
     with pytest.raises(UnknownMethodError, match="oracle"):
         get_method_class("definitely-not-a-method")

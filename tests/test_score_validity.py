@@ -193,6 +193,26 @@ def test_the_pool_recycles_a_worker_after_its_tasks_and_reaps_every_one_it_retir
     assert not mp.active_children()
 
 
+def _torch_threads(task, begin):
+    begin(None)
+    import sys
+
+    before = "torch" in sys.modules
+    import torch
+
+    return before, torch.get_num_threads()
+
+
+def test_a_worker_loads_torch_only_for_a_method_that_needs_it_and_then_with_one_thread():
+    """The initialiser does not import torch (a worker of the oracle or noop would pay ~2 s for it); a
+    method that imports it later gets one intra-op thread, as the workers are the parallelism."""
+    from h2g_bench.process_pool import run_isolated, single_threaded
+
+    out = list(run_isolated(_torch_threads, [0], workers=1, hard_limit_s=60.0, initializer=single_threaded,
+                            on_failure=lambda task, status, msg, info: pytest.fail(msg)))
+    assert out == [(False, 1)]
+
+
 def _where(task, begin):
     import os
 
