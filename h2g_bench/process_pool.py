@@ -33,7 +33,7 @@ from collections import deque
 from collections.abc import Callable, Hashable, Iterable, Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any
+from typing import Any, NoReturn
 
 SETUP_LIMIT_S = 900.0  # a worker may spend this long before it begins a task (imports, loading a model)
 # Tasks before a worker is replaced. A replacement costs about 4 s of one core (its exit, then imports,
@@ -69,9 +69,9 @@ def _worker_main(conn: Connection, fn: Callable[..., Any], initializer: Callable
         try:
             msg = conn.recv()
         except EOFError:
-            return
+            _leave()
         if msg is None:
-            return
+            _leave()
         i, task = msg
 
         def begin(info: Any = None, _i: int = i) -> None:
@@ -86,6 +86,16 @@ def _worker_main(conn: Connection, fn: Callable[..., Any], initializer: Callable
             conn.send(("done", i, result))
         except Exception as e:  # an unpicklable result: report it instead of dying mid-send
             conn.send(("error", i, f"result could not be sent to the parent: {type(e).__name__}: {e}"))
+
+
+def _leave() -> NoReturn:
+    """End a worker without the interpreter's teardown: a worker keeps nothing that needs it (results
+    went through the pipe, files are the parent's), and finalising torch's and MuJoCo's modules took
+    about a second of a core per worker at every run's end."""
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(0)
 
 
 def run_isolated(fn: Callable[[Any, Callable[[Any], None]], Any], tasks: Iterable[Any], *, workers: int,
