@@ -49,6 +49,23 @@ def test_resolving_a_method_without_networks_imports_no_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_a_whole_run_of_a_method_without_networks_never_loads_torch(smoke_root, tmp_path):
+    """`h2g-bench run --method noop`, the command line's parsing, the run file and the episode itself
+    (``--executor inline``: in this process), on the smoke suite."""
+    import subprocess
+
+    code = textwrap.dedent(f"""
+        import sys
+        from h2g_bench.cli import main
+        rc = main(["run", "--method", "noop", "--dataset", {str(smoke_root)!r}, "--limit", "1", "--executor",
+                   "inline", "--out", {str(tmp_path)!r}, "--quiet"])
+        assert rc in (0, None), rc
+        assert "torch" not in sys.modules, sorted(m for m in sys.modules if m.split(".")[0] == "torch")[:3]
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True)
+    assert list(tmp_path.rglob("*.jsonl"))
+
+
 def test_unknown_name_lists_the_known_ones():
     with pytest.raises(UnknownMethodError, match="oracle"):
         get_method_class("definitely-not-a-method")

@@ -17,8 +17,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from h2g_bench import __version__
 from h2g_bench.data.io import Dataset
 from h2g_bench.numeric_platform import numeric_platform
@@ -57,6 +55,9 @@ def fit_method(method: str, dataset_root: str | Path, out: str | Path, *, preset
     cls = get_method_class(method)
     if not getattr(cls, "learned", False):
         raise ValueError(f"method '{method}' has nothing to train (it is not a learned method)")
+    import torch  # here, not at the top: `h2g-bench run` imports parse_overrides, and a run of a method
+    # without networks must not load torch (~2 s)
+
     cfg = cls.make_config(preset, **(overrides or {}))
     ds = Dataset(dataset_root)
     if split not in ds.splits():
