@@ -162,6 +162,56 @@ def test_a_replaced_object_leaves_no_episode_files_outside_the_manifest(tmp_path
     assert on_disk == [r["file"] for r in rec["rows"]]
 
 
+def test_an_object_sure_to_be_replaced_takes_no_more_slots_and_the_kept_episodes_are_the_same(tmp_path, monkeypatch):
+    """Once more than a third of an object's slots are empty it is replaced whatever the rest give, so
+    their takes are skipped (they cost a replaced object's whole CPU before). The episodes kept are the
+    ones a full pass keeps: every take draws from its own seed. The last object try, which is kept
+    whatever it fills, still tries every slot."""
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit
+
+    cfg = GeneratorConfig(max_attempts_per_episode=2)
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    tr = EpisodeSlot("train", demo, "exo_topdown", False)
+    unit = ObjectUnit("train-000", "necessities", 11, (tr,) * 6)  # replaced at 3 of 6 slots empty
+    # object try 0 fills slot 5 only (its slots 0-2 fail first); try 1 fills every slot but 4
+    good = {derive_seed(unit.seed, 0, 5, 0)} | {derive_seed(unit.seed, 1, s, 0) for s in (0, 1, 2, 3, 5)}
+    seen: list[int] = []
+    rec = _run_unit_keeping(unit, cfg, good, tmp_path, monkeypatch, seen)
+    assert rec["rejected"]["object replaced"] == 1
+    assert [r["episode_id"] for r in rec["rows"]] == [f"train-000-{s:02d}" for s in (0, 1, 2, 3, 5)]
+    tried = {(o, s) for o in range(6) for s in range(6) for a in range(2) if derive_seed(unit.seed, o, s, a) in seen}
+    assert {s for o, s in tried if o == 0} == {0, 1, 2}  # slots 3-5 of the doomed try were skipped
+    assert {s for o, s in tried if o == 1} == set(range(6))  # try 1 is kept (1 of 6 empty): every slot
+
+    # the sixth and last try is kept whatever it fills, so it tries every slot
+    seen.clear()
+    rec = _run_unit_keeping(unit, cfg, set(), tmp_path / "none", monkeypatch, seen)
+    assert rec["rows"] == [] and rec["rejected"]["object replaced"] == 5
+    tried = {(o, s) for o in range(6) for s in range(6) for a in range(2) if derive_seed(unit.seed, o, s, a) in seen}
+    assert {s for o, s in tried if o == 5} == set(range(6))
+    assert all({s for o, s in tried if o == k} == {0, 1, 2} for k in range(5))
+
+
+def test_slots_asking_for_the_motion_that_fails_most_are_tried_first(tmp_path, monkeypatch):
+    """Where slots ask for their own motion, flips are tried before in-plane rotations before transfers,
+    so that a doomed object is found out before its fillable slots are paid for; the rows stay in id order."""
+    from h2g_bench.synth.suites import EpisodeSlot, ObjectUnit, slot_motion
+
+    cfg = GeneratorConfig(max_attempts_per_episode=1, slot_motion_takes=1)
+    demo = Demonstrator("D01", "adult_male", 0.19)
+    tr = EpisodeSlot("train", demo, "exo_topdown", False)
+    unit = ObjectUnit("train-000", "necessities", 11, (tr,) * 9)
+    asks = [slot_motion(unit, s, cfg) for s in range(9)]
+    assert len(set(asks)) == 3  # this unit asks for all three motions, out of order
+    good = {derive_seed(unit.seed, 0, s, 0) for s in range(9)}
+    seen: list[int] = []
+    rec = _run_unit_keeping(unit, cfg, good, tmp_path, monkeypatch, seen)
+    order = [next(s for s in range(9) if derive_seed(unit.seed, 0, s, 0) == x) for x in seen]
+    rank = {"flip": 0, "in_plane": 1, "transfer": 2}
+    assert order == sorted(range(9), key=lambda s: rank[asks[s]]) != list(range(9))
+    assert [r["episode_id"] for r in rec["rows"]] == [f"train-000-{s:02d}" for s in range(9)]
+
+
 def test_grasps_fitting_a_resting_face_fit_it_at_any_yaw_and_place():
     from h2g_bench.grasping import table_feasible_grasps
     from h2g_bench.synth.generator import grasps_fitting_face

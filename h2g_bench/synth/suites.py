@@ -368,6 +368,24 @@ def make_replay_env(scene_cache: int = 1):
     return PlaceEnv(scene_cache=scene_cache)
 
 
+# How often a take of each motion plans, on revision 3's evaluation objects (docs/data.md, "The placement
+# funnel": flips 1.7 %, in-plane rotations 5.4 %, transfers 9.2 %): the order _fail_first tries slots in.
+_FAIL_FIRST = {"flip": 0, "in_plane": 1, "transfer": 2}
+
+
+def _fail_first(unit: ObjectUnit, asset: ObjectAsset, cfg: GeneratorConfig) -> list[int]:
+    """The unit's slot indices, those asking for the motion that fails most first (stable otherwise).
+
+    Why: an object is replaced once more than a third of its slots are empty (:func:`_build_unit`), and
+    trying its likeliest failures first finds that out before the slots it would fill are paid for. The
+    order changes no episode: each take draws from its own seed, and the rows are sorted by id. Slots
+    that ask for no motion of their own (``slot_motion_takes=0``, revisions 2, 3) keep their order.
+    """
+    can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
+    asks = [slot_motion(unit, s, cfg, 0, can_flip, slot.validate) for s, slot in enumerate(unit.slots)]
+    return sorted(range(len(unit.slots)), key=lambda s: _FAIL_FIRST.get(asks[s] or "", len(_FAIL_FIRST)))
+
+
 def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) -> dict[str, Any]:
     """One object's episodes (replacing a procedural object that has too few), and their record (less
     the seconds, which :func:`_run_unit` adds)."""
@@ -388,15 +406,22 @@ def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) 
                                   cfg.object_points)
         rows = []
         missing: list[int] = []
-        for s_idx, slot in enumerate(unit.slots):
+        last_try = obj_try == 5 or bool(unit.mesh_file)  # (a user's object is never replaced)
+        for s_idx in _fail_first(unit, asset, cfg):
+            slot = unit.slots[s_idx]
             row = _fill_slot(unit, s_idx, slot, obj_try, asset, mesh, family, root, cfg,
                              range(cfg.max_attempts_per_episode), rejected, replay_env)
             if row is None:
                 missing.append(s_idx)
+                if not last_try and len(missing) > len(unit.slots) // 3:
+                    # Replaced whatever the other slots give: each slot's takes draw from their own seeds
+                    # (derive_seed(unit, obj_try, slot, attempt)), so skipping them changes no episode the
+                    # dataset keeps, only the rejection counts of a try that is thrown away.
+                    break
             else:
                 rows.append(row)
-        if len(missing) <= len(unit.slots) // 3 or obj_try == 5 or unit.mesh_file:
-            break  # (a user's object is never replaced)
+        if last_try or len(missing) <= len(unit.slots) // 3:
+            break
         rejected["object replaced"] = rejected.get("object replaced", 0) + 1
         for row in rows:  # the next object rewrites the slots it fills; the others would stay behind, unlisted
             (root / row["file"]).unlink(missing_ok=True)
@@ -404,7 +429,7 @@ def _build_unit(unit: ObjectUnit, root: Path, cfg: GeneratorConfig, replay_env) 
     # passes the oracle (the protocol's fixed split sizes); the object was already judged above on the
     # standard budget, so this top-up never changes which object a unit keeps.
     extra = range(cfg.max_attempts_per_episode, cfg.max_attempts_per_episode + cfg.eval_extra_attempts)
-    for s_idx in missing:
+    for s_idx in sorted(missing):
         if unit.slots[s_idx].validate:
             row = _fill_slot(unit, s_idx, unit.slots[s_idx], obj_try, asset, mesh, family, root, cfg, extra,
                              rejected, replay_env)
