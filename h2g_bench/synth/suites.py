@@ -304,6 +304,13 @@ def slot_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, attempt: int
     return draw_motion(cfg, rng)
 
 
+def _asked_motion(unit: ObjectUnit, s_idx: int, cfg: GeneratorConfig, asset: ObjectAsset, attempt: int) -> str | None:
+    """:func:`slot_motion` for take ``attempt`` of a slot on this object (whether it can flip, where the
+    config asks; whether the slot is an evaluation case)."""
+    can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
+    return slot_motion(unit, s_idx, cfg, attempt, can_flip, unit.slots[s_idx].validate)
+
+
 def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, asset: ObjectAsset, mesh,
                family: str, root: Path, cfg: GeneratorConfig, attempts: range,
                rejected: dict[str, int], replay_env=None) -> dict[str, Any] | None:
@@ -316,9 +323,8 @@ def _fill_slot(unit: ObjectUnit, s_idx: int, slot: EpisodeSlot, obj_try: int, as
     for attempt in attempts:
         seed = derive_seed(unit.seed, obj_try, s_idx, attempt)
         try:
-            can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
             ep = generate_episode(asset, slot.demonstrator, slot.viewpoint, ep_id, seed, cfg,
-                                  kind=slot_motion(unit, s_idx, cfg, attempt, can_flip, slot.validate))
+                                  kind=_asked_motion(unit, s_idx, cfg, asset, attempt))
         except Rejected as e:
             key = str(e).split(" (")[0][:60]
             rejected[key] = rejected.get(key, 0) + 1
@@ -381,8 +387,7 @@ def _fail_first(unit: ObjectUnit, asset: ObjectAsset, cfg: GeneratorConfig) -> l
     order changes no episode: each take draws from its own seed, and the rows are sorted by id. Slots
     that ask for no motion of their own (``slot_motion_takes=0``, revisions 2, 3) keep their order.
     """
-    can_flip = asset.can_flip(cfg.flip_min_tilt_deg) if cfg.flip_capable_share > 0 else None
-    asks = [slot_motion(unit, s, cfg, 0, can_flip, slot.validate) for s, slot in enumerate(unit.slots)]
+    asks = [_asked_motion(unit, s, cfg, asset, 0) for s in range(len(unit.slots))]
     return sorted(range(len(unit.slots)), key=lambda s: _FAIL_FIRST.get(asks[s] or "", len(_FAIL_FIRST)))
 
 
