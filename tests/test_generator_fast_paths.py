@@ -372,3 +372,137 @@ def test_surface_voxels_without_the_edge_sort_are_trimeshs_voxelisation_bit_for_
             box.voxelized(0.002, max_iter=max_iter)
         with pytest.raises(ValueError, match="max_iter exceeded"):
             voxelize_surface(box, 0.002, max_iter=max_iter)
+
+
+def _chords_reference(obj_mesh, centres, xs, reach=0.3):
+    """hand_first._chords before its lines' hits were grouped by one sort: a search per line."""
+    from h2g_bench.raycast import intersects_location
+
+    origins = centres - reach * xs
+    locs, ray, tri = intersects_location(obj_mesh, origins, xs, multiple_hits=True)
+    out = []
+    for k in range(len(centres)):
+        sel = np.flatnonzero(ray == k)
+        if len(sel) < 2:
+            out.append(None)
+            continue
+        lk, tk = locs[sel], tri[sel]
+        order = np.argsort((lk - origins[k]) @ xs[k])
+        lk, tk = lk[order], tk[order]
+        pairs = [(i, i + 1) for i in range(0, len(lk) - 1, 2)]
+        i, j = min(pairs, key=lambda p: np.linalg.norm(0.5 * (lk[p[0]] + lk[p[1]]) - centres[k]))
+        out.append((lk[i], obj_mesh.face_normals[tk[i]], lk[j], obj_mesh.face_normals[tk[j]]))
+    return out
+
+
+def _grasp_through_reference(obj_mesh, sdf, centre, x, z, rolls_deg=35.0, shifts_m=0.008, steps=15):
+    """hand_first.grasp_through before its 75 lines were built at once: roll by roll, np.clip on each cosine."""
+    from h2g_bench.grasping import Grasp, gripper_points
+    from h2g_bench.grippers import UMI
+    from h2g_bench.synth.hand_first import FRICTION
+
+    z = G.normalize(z - np.dot(z, x) * x)
+    cone = np.arctan(FRICTION)
+    best, lines = None, []
+    for roll in np.radians(np.linspace(-rolls_deg, rolls_deg, steps)):
+        xr = G.axis_angle_to_matrix(z * roll) @ x
+        y = G.cross3(z, xr)
+        lines += [(xr, centre + shift * y) for shift in np.linspace(-shifts_m, shifts_m, 5)]
+    hits = _chords_reference(obj_mesh, np.stack([c for _, c in lines]), np.stack([a for a, _ in lines]))
+    for (xr, _), hit in zip(lines, hits):
+        if hit is None:
+            continue
+        p1, n1, p2, n2 = hit
+        w = float(np.linalg.norm(p2 - p1))
+        if not 0.008 <= w <= UMI.max_width - 0.004:
+            continue
+        a = max(np.arccos(np.clip(np.dot(-n1, xr), -1, 1)), np.arccos(np.clip(np.dot(n2, xr), -1, 1)))
+        if a > cone:
+            continue
+        key = (round(float(np.linalg.norm(0.5 * (p1 + p2) - centre)), 3), a)
+        if best is None or key < best[0]:
+            best = (key, xr, p1, n1, p2, n2, w, a)
+    if best is None:
+        return None
+    _, x, p1, n1, p2, n2, w, a = best
+    T = G.make_pose(np.stack([x, G.cross3(z, x), z], axis=1), 0.5 * (p1 + p2))
+    fingers, palm = gripper_points(w)
+    if np.min(sdf(G.transform_points(T, fingers))) < 0.001 or np.min(sdf(G.transform_points(T, palm))) < 0.004:
+        return None
+    return Grasp(T, w, np.stack([p1, p2]), np.stack([n1, n2]), 1.0 - a / cone)
+
+
+_CHORD_MESHES = [trimesh.creation.box((0.06, 0.03, 0.10)), trimesh.creation.icosphere(3, 0.03),
+                 trimesh.creation.capsule(0.08, 0.02)]
+
+
+@pytest.mark.parametrize(("mesh", "ring"), [*((m, False) for m in _CHORD_MESHES),
+                                            (trimesh.creation.annulus(0.012, 0.03, 0.04), True)])
+def test_each_lines_chord_is_the_one_a_search_per_line_finds(mesh, ring):
+    """Lines through, past and away from the mesh, a ring's among them crossing two inside segments: the
+    chord of each line (or None), grouped by one sort, is the per-line search's, bit for bit."""
+    from h2g_bench.synth.hand_first import _chords
+
+    rng = np.random.default_rng(12)
+    two_segments = 0
+    for n in (1, 2, 75):
+        scale = np.ones((n, 3))
+        scale[:, 2] = rng.choice([0.0, 1.0], size=n)  # half of them horizontal: across a ring's hole
+        xs = G.normalize(rng.normal(size=(n, 3)) * scale)
+        centres = rng.uniform(-0.03, 0.03, (n, 1)) * xs + rng.normal(size=(n, 3)) * rng.choice([0.003, 0.05], (n, 1))
+        want, got = _chords_reference(mesh, centres, xs), _chords(mesh, centres, xs)
+        assert len(want) == len(got) == n
+        for a, b in zip(want, got):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert all(u.tobytes() == v.tobytes() for u, v in zip(a, b))
+        hits = mesh.ray.intersects_location(centres - 0.3 * xs, xs, multiple_hits=True)[1]
+        two_segments += int((np.bincount(hits, minlength=n) >= 4).sum())
+    assert two_segments >= 5 or not ring
+
+
+@pytest.mark.parametrize("mesh", _CHORD_MESHES)
+def test_the_umi_grasp_through_a_contact_centre_is_the_roll_by_roll_searchs_bit_for_bit(mesh):
+    """Centres along lines through the middle of boxes, spheres and capsules, any closing axis and approach:
+    the grasp found (or None) is the roll-by-roll search's, every array's bits and its quality."""
+    from h2g_bench.synth.hand_first import grasp_through
+
+    sdf = GridSDF(mesh)
+    rng = np.random.default_rng(11)
+    found = 0
+    for k in range(60):
+        x, z = G.normalize(rng.normal(size=3) * (1, 1, k % 2)), G.normalize(rng.normal(size=3))  # half horizontal
+        centre = rng.uniform(0.0, 0.025) * x + rng.normal(size=3) * 0.003  # along a line through the middle
+        want, got = _grasp_through_reference(mesh, sdf, centre, x, z), grasp_through(mesh, sdf, centre, x, z)
+        assert (want is None) == (got is None)
+        if want is not None:
+            found += 1
+            for a, b in ((want.T_obj_tcp, got.T_obj_tcp), (want.contacts, got.contacts), (want.normals, got.normals)):
+                assert a.tobytes() == b.tobytes()
+            assert want.width == got.width and want.quality == got.quality
+    assert found >= 5
+
+
+def test_a_fingers_closing_path_is_remembered_read_only_and_its_later_steps_are_moved_stacked():
+    """The path closing_steps keeps is the one closing step by step gives; the stacked points of steps 2-20
+    are each step's own points, in order; a second placement reuses both rather than recomputing them."""
+    from h2g_bench.synth import hand_first as HF
+
+    hand = H.HandModel(0.17, "left", seed=2)
+    angles = dict(H.open_pose("tripod").angles)
+    steps = HF.closing_steps(angles, "middle")
+    assert [s.tobytes() for s in steps] == [s.tobytes() for s in _path_reference(angles, "middle")]
+    assert all(not s.flags.writeable for s in steps) and HF.closing_steps(dict(angles), "middle") is steps
+    stacked = HF._later_steps_points(hand, "middle", steps)
+    each = [hand.points(H.HandPose({"middle": a}), finger="middle") for a in steps[1:]]
+    assert stacked.tobytes() == np.concatenate(each).tobytes() and not stacked.flags.writeable
+    assert len(each[0]) >= 2  # the stacked move applies (a one-row block would take another BLAS kernel)
+    assert HF._later_steps_points(hand, "middle", steps) is stacked
+
+
+def _path_reference(angles, finger):
+    a, out = dict(angles), []
+    for c in np.linspace(0.0, 1.0, 21)[1:]:
+        a[finger] = H.close_toward(H.HandPose(a), finger, c)
+        out.append(a[finger])
+    return out

@@ -296,4 +296,6 @@ class HandModel:
         self._finger_layouts: dict[str, tuple[int, list]] = {}  # _finger_points' rows, per finger, on first use
         self._finger_memo: dict[str, dict[bytes, np.ndarray]] = {}  # points(pose, finger)'s recent answers
         self._hand_memo: dict[bytes, np.ndarray] = {}  # points(pose)'s recent answers
+        # one finger's points along a closing path, stacked (hand_first.close_finger), by (finger, first step)
+        self.closing_memo: dict[tuple[str, bytes], np.ndarray] = {}
 

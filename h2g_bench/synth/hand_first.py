@@ -100,18 +100,24 @@ def _chords(obj_mesh, centres: np.ndarray, xs: np.ndarray, reach: float = 0.3) -
     """
     origins = centres - reach * xs
     locs, ray, tri = intersects_location(obj_mesh, origins, xs, multiple_hits=True)
+    by_ray = np.argsort(ray, kind="stable")  # each line's hits, in their order (np.flatnonzero(ray == k))
+    bounds = np.searchsorted(ray[by_ray], np.arange(len(centres) + 1))
+    normals = obj_mesh.face_normals
     out: list[tuple | None] = []
     for k in range(len(centres)):
-        sel = np.flatnonzero(ray == k)
+        sel = by_ray[bounds[k] : bounds[k + 1]]
         if len(sel) < 2:
             out.append(None)
             continue
         lk, tk = locs[sel], tri[sel]
         order = np.argsort((lk - origins[k]) @ xs[k])
         lk, tk = lk[order], tk[order]
-        pairs = [(i, i + 1) for i in range(0, len(lk) - 1, 2)]  # entry, exit, entry, exit, ...
-        i, j = min(pairs, key=lambda p: np.linalg.norm(0.5 * (lk[p[0]] + lk[p[1]]) - centres[k]))
-        out.append((lk[i], obj_mesh.face_normals[tk[i]], lk[j], obj_mesh.face_normals[tk[j]]))
+        if len(lk) < 4:  # one inside segment: entry, exit
+            i, j = 0, 1
+        else:
+            pairs = [(i, i + 1) for i in range(0, len(lk) - 1, 2)]  # entry, exit, entry, exit, ...
+            i, j = min(pairs, key=lambda p: np.linalg.norm(0.5 * (lk[p[0]] + lk[p[1]]) - centres[k]))
+        out.append((lk[i], normals[tk[i]], lk[j], normals[tk[j]]))
     return out
 
 
@@ -127,20 +133,24 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     z = normalize(z - np.dot(z, x) * x)
     cone = np.arctan(FRICTION)
     best = None
-    lines = []  # (closing axis, line centre), in the order the search prefers on ties
-    for roll in np.radians(np.linspace(-rolls_deg, rolls_deg, steps)):
-        xr = axis_angle_to_matrix(z * roll) @ x
-        y = cross3(z, xr)
-        lines += [(xr, centre + shift * y) for shift in np.linspace(-shifts_m, shifts_m, 5)]
-    hits = _chords(obj_mesh, np.stack([c for _, c in lines]), np.stack([a for a, _ in lines]))
-    for (xr, _), hit in zip(lines, hits):
+    # the lines in the order the search prefers on ties: roll by roll, each shifted across its closing axis
+    # (all rolls at once: the same products as one roll at a time, so the same bits)
+    rolls = np.radians(np.linspace(-rolls_deg, rolls_deg, steps))
+    xrs = axis_angle_to_matrix(z[None] * rolls[:, None]) @ x
+    ys = np.stack([z[1] * xrs[:, 2] - z[2] * xrs[:, 1], z[2] * xrs[:, 0] - z[0] * xrs[:, 2],
+                   z[0] * xrs[:, 1] - z[1] * xrs[:, 0]], axis=1)  # cross3(z, xr) per roll
+    shifts = np.linspace(-shifts_m, shifts_m, 5)
+    axes = np.repeat(xrs, len(shifts), axis=0)
+    hits = _chords(obj_mesh, (centre + shifts[None, :, None] * ys[:, None, :]).reshape(-1, 3), axes)
+    for xr, hit in zip(axes, hits):
         if hit is None:
             continue
         p1, n1, p2, n2 = hit
         w = float(np.linalg.norm(p2 - p1))
         if not 0.008 <= w <= UMI.max_width - 0.004:
             continue
-        a = max(np.arccos(np.clip(np.dot(-n1, xr), -1, 1)), np.arccos(np.clip(np.dot(n2, xr), -1, 1)))
+        # np.clip's value without its wrapper (the cosine is selected, not changed)
+        a = max(np.arccos(min(max(np.dot(-n1, xr), -1.0), 1.0)), np.arccos(min(max(np.dot(n2, xr), -1.0), 1.0)))
         if a > cone:
             continue
         mid = 0.5 * (p1 + p2)
@@ -158,16 +168,45 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
 
 
 CLOSE_FRACTIONS = np.linspace(0.0, 1.0, 21)[1:]  # a finger closes in 20 steps, each this share of the rest
+_STEPS_MEMO: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
+STEPS_MEMO = 256  # closing paths kept: a grasp type's pre-shape starts most of them (a few per finger)
 
 
-def closing_steps(angles: dict[str, np.ndarray], finger: str) -> list[np.ndarray]:
+def closing_steps(angles: dict[str, np.ndarray], finger: str) -> tuple[np.ndarray, ...]:
     """The 20 joint settings ``finger`` closes through from ``angles``, each step taking its share of the
-    way left to fully closed (:func:`close_toward` from the step before)."""
-    cur, out = dict(angles), []
-    for c in CLOSE_FRACTIONS:
-        cur[finger] = close_toward(HandPose(cur), finger, c)
-        out.append(cur[finger])
-    return out
+    way left to fully closed (:func:`close_toward` from the step before); read-only.
+
+    A step depends on the finger's own four angles only, and every placement of one grasp type closes
+    its fingers from the same pre-shape, so the path is kept by those angles' bits (the same steps)."""
+    start = np.asarray(angles[finger], dtype=np.float64)
+    key = (finger, start.tobytes())
+    steps = _STEPS_MEMO.get(key)
+    if steps is None:
+        cur, out = dict(angles), []
+        for c in CLOSE_FRACTIONS:
+            cur[finger] = close_toward(HandPose(cur), finger, c)
+            cur[finger].flags.writeable = False
+            out.append(cur[finger])
+        steps = tuple(out)
+        if len(_STEPS_MEMO) >= STEPS_MEMO:
+            _STEPS_MEMO.pop(next(iter(_STEPS_MEMO)))
+        _STEPS_MEMO[key] = steps
+    return steps
+
+
+def _later_steps_points(hand: HandModel, finger: str, steps: tuple[np.ndarray, ...]) -> np.ndarray:
+    """``finger``'s points at steps 2–20 of a closing path, stacked (read-only; kept on the hand by the
+    path's first step, which with the finger fixes the path)."""
+    memo = hand.closing_memo
+    key = (finger, steps[0].tobytes())
+    pts = memo.get(key)
+    if pts is None:
+        pts = np.concatenate([hand.points(HandPose({finger: a}), finger=finger) for a in steps[1:]])
+        pts.flags.writeable = False
+        if len(memo) >= STEPS_MEMO:
+            memo.pop(next(iter(memo)))
+        memo[key] = pts
+    return pts
 
 
 def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str, np.ndarray], finger: str,
@@ -180,19 +219,29 @@ def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str,
     The search's answer is the step-by-step search's, bit for bit, with two SDF queries instead of up to
     20: half the fingers touch at the first step and the rest mostly close all the way untouched, so the
     first step is queried alone and the other 19 together (the steps do not depend on the clearances
-    before them, each step's points are moved by the same product as alone, and a query's values are
-    per point)."""
-    def gaps(steps: list[np.ndarray]) -> np.ndarray:  # the clearance at each step
-        moved = [transform_points(T, hand.points(HandPose({finger: a}), finger=finger)) for a in steps]
-        return sdf(np.concatenate(moved)).reshape(len(steps), -1).min(axis=1)
+    before them, and a query's values are per point). The 19 are moved as one stacked array: BLAS places
+    each row of ``p @ R.T`` by the same products whatever the rows around it, for every block of two or
+    more rows (a finger has dozens; a one-row block takes another kernel, so those are moved one by one).
+    ``tests/test_generator_fast_paths.py`` checks both against the step-by-step search."""
+    def gaps(points: np.ndarray, n_steps: int) -> np.ndarray:  # the clearance at each of n_steps stacked steps
+        return sdf(transform_points(T, points)).reshape(n_steps, -1).min(axis=1)
+
+    def one(a: np.ndarray) -> np.ndarray:
+        return hand.points(HandPose({finger: a}), finger=finger)
 
     steps = closing_steps(angles, finger)
+    first = one(steps[0])
     touch = None
-    for first, chunk in ((0, steps[:1]), (1, steps[1:])):
-        hit = np.flatnonzero(gaps(chunk) < CONTACT_TOL)
+    if gaps(first, 1)[0] < CONTACT_TOL:
+        touch = 0
+    else:
+        if len(first) >= 2:
+            later = gaps(_later_steps_points(hand, finger, steps), len(steps) - 1)
+        else:  # pragma: no cover - no finger has fewer than two points
+            later = np.array([gaps(one(a), 1)[0] for a in steps[1:]])
+        hit = np.flatnonzero(later < CONTACT_TOL)
         if len(hit):
-            touch = first + int(hit[0])
-            break
+            touch = 1 + int(hit[0])
     if touch is None:
         return steps[-1]
     last_clear = steps[touch - 1] if touch else angles[finger]
@@ -201,7 +250,7 @@ def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str,
     lo, hi = np.asarray(last_clear, float), steps[touch]
     for _ in range(5):
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if gaps([mid])[0] < CONTACT_TOL else (mid, hi)
+        lo, hi = (lo, mid) if gaps(one(mid), 1)[0] < CONTACT_TOL else (mid, hi)
     return hi
 
 
