@@ -16,6 +16,7 @@ its joints, so points and joints always agree.
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +112,7 @@ FINGER_MEMO = 512  # one finger's point sets a HandModel keeps (~2 kB each)
 HAND_MEMO = 64  # whole-hand point sets a HandModel keeps (~19 kB each)
 
 
-def _remember(memo: dict[bytes, np.ndarray], key: bytes, limit: int, compute) -> np.ndarray:
+def remember(memo: dict, key: Hashable, limit: int, compute) -> np.ndarray:
     """``memo[key]``, computed (read-only) and kept if missing; at most ``limit`` kept, the oldest dropped."""
     pts = memo.get(key)
     if pts is None:
@@ -194,9 +195,9 @@ class HandModel:
         # read-only, keyed by the angles' bits; one finger's points depend on its own four angles only.
         if finger is None:
             key = b"".join(np.asarray(pose.angles[f], dtype=np.float64).tobytes() for f in FINGER_ORDER)
-            return _remember(self._hand_memo, key, HAND_MEMO, lambda: self.joints_and_points(pose)[1])
+            return remember(self._hand_memo, key, HAND_MEMO, lambda: self.joints_and_points(pose)[1])
         key = np.asarray(pose.angles[finger], dtype=np.float64).tobytes()
-        return _remember(self._finger_memo.setdefault(finger, {}), key, FINGER_MEMO,
+        return remember(self._finger_memo.setdefault(finger, {}), key, FINGER_MEMO,
                          lambda: self._finger_points(self._chains(pose, only=finger)[finger][0], finger))
 
     def finger_fk(self, pose: HandPose, finger: str) -> tuple[np.ndarray, np.ndarray]:

@@ -50,7 +50,15 @@ from h2g_bench.synth.grasp_synthesis import (
     HandGrasp,
     _opposition,
 )
-from h2g_bench.synth.hand import FINGER_ORDER, GRASP_TYPES, HandModel, HandPose, close_toward, open_pose
+from h2g_bench.synth.hand import (
+    FINGER_ORDER,
+    GRASP_TYPES,
+    HandModel,
+    HandPose,
+    close_toward,
+    open_pose,
+    remember,
+)
 from h2g_bench.synth.observe import hand_contact_centre
 
 FRICTION = 0.15  # as the antipodal sampler (grasping.sample_antipodal)
@@ -137,8 +145,7 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
     # (all rolls at once: the same products as one roll at a time, so the same bits)
     rolls = np.radians(np.linspace(-rolls_deg, rolls_deg, steps))
     xrs = axis_angle_to_matrix(z[None] * rolls[:, None]) @ x
-    ys = np.stack([z[1] * xrs[:, 2] - z[2] * xrs[:, 1], z[2] * xrs[:, 0] - z[0] * xrs[:, 2],
-                   z[0] * xrs[:, 1] - z[1] * xrs[:, 0]], axis=1)  # cross3(z, xr) per roll
+    ys = np.cross(z, xrs)  # cross3(z, xr) per roll: the same products and differences
     shifts = np.linspace(-shifts_m, shifts_m, 5)
     axes = np.repeat(xrs, len(shifts), axis=0)
     hits = _chords(obj_mesh, (centre + shifts[None, :, None] * ys[:, None, :]).reshape(-1, 3), axes)
@@ -168,45 +175,32 @@ def grasp_through(obj_mesh, sdf: GridSDF, centre: np.ndarray, x: np.ndarray, z: 
 
 
 CLOSE_FRACTIONS = np.linspace(0.0, 1.0, 21)[1:]  # a finger closes in 20 steps, each this share of the rest
-_STEPS_MEMO: dict[tuple[str, bytes], tuple[np.ndarray, ...]] = {}
+_STEPS_MEMO: dict[tuple[str, bytes], np.ndarray] = {}
 STEPS_MEMO = 256  # closing paths kept: a grasp type's pre-shape starts most of them (a few per finger)
 
 
-def closing_steps(angles: dict[str, np.ndarray], finger: str) -> tuple[np.ndarray, ...]:
-    """The 20 joint settings ``finger`` closes through from ``angles``, each step taking its share of the
-    way left to fully closed (:func:`close_toward` from the step before); read-only.
+def closing_steps(angles: dict[str, np.ndarray], finger: str) -> np.ndarray:
+    """The 20 joint settings ``finger`` closes through from ``angles`` (20, 4), each step taking its share
+    of the way left to fully closed (:func:`close_toward` from the step before); read-only.
 
     A step depends on the finger's own four angles only, and every placement of one grasp type closes
     its fingers from the same pre-shape, so the path is kept by those angles' bits (the same steps)."""
-    start = np.asarray(angles[finger], dtype=np.float64)
-    key = (finger, start.tobytes())
-    steps = _STEPS_MEMO.get(key)
-    if steps is None:
+    def path() -> np.ndarray:
         cur, out = dict(angles), []
         for c in CLOSE_FRACTIONS:
             cur[finger] = close_toward(HandPose(cur), finger, c)
-            cur[finger].flags.writeable = False
             out.append(cur[finger])
-        steps = tuple(out)
-        if len(_STEPS_MEMO) >= STEPS_MEMO:
-            _STEPS_MEMO.pop(next(iter(_STEPS_MEMO)))
-        _STEPS_MEMO[key] = steps
-    return steps
+        return np.stack(out)
+
+    key = (finger, np.asarray(angles[finger], dtype=np.float64).tobytes())
+    return remember(_STEPS_MEMO, key, STEPS_MEMO, path)
 
 
-def _later_steps_points(hand: HandModel, finger: str, steps: tuple[np.ndarray, ...]) -> np.ndarray:
+def _later_steps_points(hand: HandModel, finger: str, steps: np.ndarray) -> np.ndarray:
     """``finger``'s points at steps 2–20 of a closing path, stacked (read-only; kept on the hand by the
     path's first step, which with the finger fixes the path)."""
-    memo = hand.closing_memo
-    key = (finger, steps[0].tobytes())
-    pts = memo.get(key)
-    if pts is None:
-        pts = np.concatenate([hand.points(HandPose({finger: a}), finger=finger) for a in steps[1:]])
-        pts.flags.writeable = False
-        if len(memo) >= STEPS_MEMO:
-            memo.pop(next(iter(memo)))
-        memo[key] = pts
-    return pts
+    return remember(hand.closing_memo, (finger, steps[0].tobytes()), STEPS_MEMO,
+                     lambda: np.concatenate([hand.points(HandPose({finger: a}), finger=finger) for a in steps[1:]]))
 
 
 def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str, np.ndarray], finger: str,
@@ -237,7 +231,7 @@ def close_finger(hand: HandModel, sdf: GridSDF, T: np.ndarray, angles: dict[str,
     else:
         if len(first) >= 2:
             later = gaps(_later_steps_points(hand, finger, steps), len(steps) - 1)
-        else:  # pragma: no cover - no finger has fewer than two points
+        else:  # pragma: no cover - a hand sampled with very few points (GeneratorConfig.hand_points)
             later = np.array([gaps(one(a), 1)[0] for a in steps[1:]])
         hit = np.flatnonzero(later < CONTACT_TOL)
         if len(hit):
