@@ -275,7 +275,7 @@ def test_regenerating_a_suite_built_from_the_pack_generates_its_evaluation_units
     (root / "units" / "train-0000.json").write_text('{"generated": "here"}')
     seen = []
 
-    def stop(units, root_, cfg, workers=1, on_record=None):
+    def stop(units, root_, cfg, workers=1, on_record=None, eval_cfg=None):
         seen.append(sorted(p.stem for p in (root_ / "units").glob("*.json")))
         raise RuntimeError("stop")
 

@@ -1,5 +1,6 @@
 """H2G-Synth: determinism, validity, splits, calibration and the oracle-feasibility definition."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -341,6 +342,44 @@ def test_a_draft_revision_is_opt_in_and_its_cache_folder_names_its_preset(monkey
     monkeypatch.setattr(suites, "DRAFT_REVISIONS", {6: replace(draft, min_displacement=0.16)})
     assert suites.suite_root("mini", 0, 6).name != name  # an edited draft never reuses a stale cache
     assert suites.suite_root("mini", 0, 5).name == "h2g-synth-mini-v1-g5-seed0"  # a listed one: no preset hash
+
+
+def test_draft_6_searches_with_one_ik_restart_and_keeps_revision_5s_evaluation_splits(monkeypatch, tmp_path):
+    """Draft 6 (issue 19 item 5) is revision 5 with one random IK restart, not four, in the generator's reach
+    checks and nothing else; it keeps revision 5's evaluation splits (its pack, and revision 5's preset
+    where they are generated here), so the two revisions' results score the same test episodes."""
+    from h2g_bench.sim.kinematics import ArmKinematics
+    from h2g_bench.synth import generator, suites
+
+    r5, r6 = suites.REVISIONS[5], suites.DRAFT_REVISIONS[6]
+    assert {k for k, v in r6.to_json().items() if r5.to_json()[k] != v} == {"reach_restarts"}
+    assert (r5.reach_restarts, r6.reach_restarts) == (4, 1)
+    # the setting reaches the solver: an unreachable pose costs the home attempt plus `restarts` more
+    solves, dls = [], ArmKinematics._dls
+    monkeypatch.setattr(ArmKinematics, "_dls", lambda self, *a, **k: solves.append(1) or dls(self, *a, **k))
+    far = np.eye(4)
+    far[:3, 3] = [1.5, 0.3, 0.9]
+    for restarts, attempts in ((4, 5), (1, 2)):
+        solves.clear()
+        assert not generator._reachable("left", [far], np.random.default_rng(0), 10, restarts)
+        assert len(solves) == attempts
+    # evaluation: revision 5's pack by name, revision 5's preset for every evaluation-only unit
+    assert suites.pack_name("mini", 0, 6) == suites.pack_name("mini", 0, 5) == "mini-g5-seed0"
+    assert suites.suite_root("mini", 0, 6) != suites.suite_root("mini", 0, 5)  # its own cache folder
+    seen = {}
+
+    def record(args):
+        unit, _root, cfg_d = args
+        seen[unit.object_id] = cfg_d["reach_restarts"]
+        return {"object_id": unit.object_id, "rows": [], "rejected": {}, "slots": len(unit.slots), "seconds": 0.0}
+
+    monkeypatch.setattr(suites, "_run_unit", record)
+    ds = suites.build_dataset(tmp_path / "d", "smoke", progress=False, revision=6, eval_from_pack=False)
+    assert seen == {"test-000": 4, "test-001": 4, "test-002": 4, "train-0000": 1, "train-0001": 1, "train-0002": 1,
+                    "val-0000": 1}
+    meta = json.loads((ds / "dataset.json").read_text())
+    assert meta["generator"]["revision"] == 6 and meta["evaluation_generator"]["revision"] == 5
+    assert meta["evaluation_generator"]["config"] == json.loads(json.dumps(r5.to_json()))
 
 
 def test_revision_4_targets_lie_at_least_twice_the_success_radius_away_inside_the_workspace():

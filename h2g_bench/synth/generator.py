@@ -185,6 +185,15 @@ class GeneratorConfig:
     # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first
     # flip_grasp_tries grasps get a hand, and a hold out of reach is rejected after it was placed.
     hold_reach_screen: bool = False
+    # The random IK restarts of each generator reach check's first, cold solve (the placed holds' reach
+    # screen, the hold, the motion's end poses and path), after the one from the arm's home pose. 4: every
+    # listed revision. Why fewer (draft revision 6, issue 19 item 5): on mini's training units 0-23
+    # (revision 5), 96 % of the screen's solves that converge do so from home and 1.4 % on the first
+    # restart, while every grasp out of reach pays all five attempts; 1 restart keeps the same episodes
+    # per slot at 11 % less CPU, 0 loses more episodes than it saves (docs/data.md, "Draft revision 6").
+    # What is kept is checked as before: the hold, its motion and the oracle replay, whose executor never
+    # takes this setting.
+    reach_restarts: int = 4
     # A placed hold's re-aims (hand_first.placed_hold): how many, and whether one that lands further from the
     # grasp centre ends them (False, every listed revision) or the search goes on from it and keeps the hold
     # that landed nearest (True; an experiment, issue 19 item 5). Measured, not adopted (docs/data.md): at 6
@@ -234,6 +243,8 @@ class GeneratorConfig:
         for name in ("flip_grasp_tries", "start_grasp_tries"):
             if getattr(self, name) < 1:
                 raise ValueError(f"GeneratorConfig.{name} must be at least 1, not {getattr(self, name)}")
+        if self.reach_restarts < 0:
+            raise ValueError(f"GeneratorConfig.reach_restarts must be at least 0, not {self.reach_restarts}")
         if not 0.0 <= self.imitation_regrasp_deg <= 180.0:
             raise ValueError(f"GeneratorConfig.imitation_regrasp_deg must lie in [0, 180], not {self.imitation_regrasp_deg}")
         lo, hi = self.displacement_range
@@ -327,13 +338,15 @@ class Rejected(Exception):
 
 
 # ----------------------------------------------------------------------------- helpers
-def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stall_iters: int = 0) -> bool:
+def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stall_iters: int = 0,
+               restarts: int = 4) -> bool:
     """IK along the poses with warm starts (a path the arm can follow without jumping); ``stall_iters``:
-    GeneratorConfig.ik_stall_iters."""
+    GeneratorConfig.ik_stall_iters; ``restarts``: the first solve's random restarts (later ones, warm
+    started, take one)."""
     kin = arm_kinematics(arm)
     q = None
     for T in poses:
-        r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, max_iters=80, stall_iters=stall_iters)
+        r = kin.ik(T, q, restarts=restarts if q is None else 1, rng=rng, max_iters=80, stall_iters=stall_iters)
         if not r.success:
             return False
         q = r.q
@@ -351,9 +364,10 @@ def _arms_first(arm: str) -> tuple[str, ...]:
 
 
 def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator,
-                         stall_iters: int = 0) -> bool:
+                         stall_iters: int = 0, restarts: int = 4) -> bool:
     kin = arm_kinematics(arm)
-    return all(kin.ik(T, None, restarts=4, rng=rng, max_iters=80, stall_iters=stall_iters).success for T in (W1, W2))
+    return all(kin.ik(T, None, restarts=restarts, rng=rng, max_iters=80, stall_iters=stall_iters).success
+               for T in (W1, W2))
 
 
 def _target_in_workspace(xy1: tuple[float, float], dist: float, direction: float, rng: np.random.Generator,
@@ -530,7 +544,7 @@ def _fitted_start_grasp(obj: ObjectAsset, hand: HandModel, kind: str, mass: floa
     reachable: list[Grasp] = []
     for gi in rng.permutation(len(feasible))[:40]:
         W = O1 @ feasible[gi].T_obj_tcp
-        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in _arms_first(arm)):
+        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts) for a in _arms_first(arm)):
             reachable.append(feasible[gi])
             if len(reachable) == 4:
                 break
@@ -611,7 +625,8 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
         base = grasps[gi]
         if screen_reach:
             W = O1 @ base.T_obj_tcp
-            if not any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters) for a in arms):
+            if not any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts)
+                       for a in arms):
                 continue
         tried += 1
         hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
@@ -638,7 +653,7 @@ def _hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int | None, grasp: Grasp,
         return None, grasp, "centre offset"
     W = O1 @ grasp.T_obj_tcp
     for a in _arms_first(arm):
-        if _reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters):
+        if _reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts):
             return a, grasp, ""
     return None, grasp, "no arm reaches the hold at the start pose"
 
@@ -702,7 +717,8 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         W2 = O2 @ grasp.T_obj_tcp
         if not (approach_ok(W2) and clears_table(W2, grasp.width)):
             continue
-        arms = [a for a in _arms_first(arm) if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters)]
+        arms = [a for a in _arms_first(arm)
+                if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters, cfg.reach_restarts)]
         if not arms:
             continue
         mid = 0.5 * (O1[:3, 3] + O2[:3, 3])
@@ -713,7 +729,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         if min(p[2, 3] for p in W_path) < TABLE_TOP_Z + 0.01:
             continue
         for a in arms:
-            if _reachable(a, checks, rng, cfg.ik_stall_iters):
+            if _reachable(a, checks, rng, cfg.ik_stall_iters, cfg.reach_restarts):
                 chosen = (O2, t_obj, O_path, W_path, a)
                 break
         if chosen:

@@ -125,7 +125,17 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
 # never reused) and no result on a draft is comparable across commits. Revisions 4 and 5 were drafts
 # until their presets were final (2026-12-18, 2026-12-21).
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {}
+# Draft 6 (issue 19 item 5): revision 5 with one random IK restart, not four, in the generator's reach
+# checks (GeneratorConfig.reach_restarts; the executor and so the oracle replay are unchanged). On mini's 42
+# training and validation objects, interleaved with revisions 3 and 5 in two sittings: the same episodes
+# per slot (142 against 141 of 147), flips 38.7 % (revision 5: 36.2 %), pair similarity 0.9562 mean, 11 %
+# less CPU: 2.57x revision 3 against revision 5's 2.26x (docs/data.md, "Draft revision 6").
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1)}
+# A revision that changes only how training episodes are searched keeps an earlier revision's evaluation
+# splits, case for case: its evaluation units are that revision's (its committed eval pack, or generated
+# with its preset by --regenerate-eval), so results on the two revisions score the same test episodes and
+# differ only by what the methods were trained on, and no second pack of the same cases is committed.
+EVALUATION_REVISION: dict[int, int] = {6: 5}
 GENERATOR_REVISION = 5  # the default revision: the one the shipped checkpoints and committed rows used
 DEFAULT_VIEWPOINT = "exo_topdown"  # the fixed recording camera of the paper's setup (above the table)
 DEFAULT_SEED = 0
@@ -495,11 +505,24 @@ def build_user_dataset(root: str | Path, objects: list, name: str, seed: int = D
     return root
 
 
+def evaluation_only(unit: ObjectUnit) -> bool:
+    """Whether every slot of the unit is an evaluation case (a ``test-NNN`` object)."""
+    return all(s.split in EVAL_SPLITS for s in unit.slots)
+
+
+def evaluation_revision(revision: int) -> int:
+    """The revision whose evaluation splits ``revision`` uses (:data:`EVALUATION_REVISION`; itself by default)."""
+    return EVALUATION_REVISION.get(revision, revision)
+
+
 def run_units(units: list[ObjectUnit], root: str | Path, cfg: GeneratorConfig, workers: int = 1,
-              on_record: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Build (or read back) every unit into ``root``, in-process or on a spawn pool; their records."""
+              on_record: Callable[[dict[str, Any]], None] | None = None,
+              eval_cfg: GeneratorConfig | None = None) -> list[dict[str, Any]]:
+    """Build (or read back) every unit into ``root``, in-process or on a spawn pool; their records.
+    ``eval_cfg``: the preset of the evaluation-only units, where it is not ``cfg`` (:data:`EVALUATION_REVISION`)."""
     (Path(root) / "units").mkdir(parents=True, exist_ok=True)
-    args = [(u, str(root), cfg.to_json()) for u in units]
+    cfgs = {False: cfg.to_json(), True: (eval_cfg or cfg).to_json()}
+    args = [(u, str(root), cfgs[evaluation_only(u)]) for u in units]
 
     def collect(results: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         records = []
@@ -553,6 +576,8 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
 
     spec = SUITES[suite]
     cfg = config or generator_config(revision)
+    # a revision that keeps an earlier one's evaluation splits builds them with that one's preset
+    eval_cfg = cfg if config is not None else generator_config(evaluation_revision(revision))
     root = Path(root)
     (root / "units").mkdir(parents=True, exist_ok=True)
     units = plan_units(spec, seed)
@@ -565,10 +590,12 @@ def build_dataset(root: str | Path, suite: str = "mini", seed: int = DEFAULT_SEE
         units_from_pack(units, pack, root)
     t0 = time.perf_counter()
     bar = tqdm(total=len(units), desc=f"generating {suite}", unit="object", disable=not progress)
-    records = run_units(units, root, cfg, workers, on_record=lambda _rec: bar.update())
+    records = run_units(units, root, cfg, workers, on_record=lambda _rec: bar.update(), eval_cfg=eval_cfg)
     bar.close()
     copied = [r["from_pack"] for r in records if r.get("from_pack")]
     extra = {"eval_from_pack": {"pack": copied[0], "units": len(copied)}} if copied else {}
+    if eval_cfg != cfg:
+        extra["evaluation_generator"] = {"revision": evaluation_revision(revision), "config": eval_cfg.to_json()}
     _write_dataset(root, f"h2g-synth-{suite}", suite, records, cfg, revision, seed, t0, extra)
     return root
 
@@ -592,7 +619,7 @@ def units_from_pack(units: list[ObjectUnit], pack: Path, root: Path) -> list[str
         by_object.setdefault(r["object_id"], []).append(dict(r))
     copied = []
     for unit in units:
-        if not all(s.split in EVAL_SPLITS for s in unit.slots):
+        if not evaluation_only(unit):
             continue
         record_path = root / "units" / f"{unit.object_id}.json"
         if record_path.exists():
@@ -647,8 +674,9 @@ SHARED_EVALUATION = {"full": "mini"}
 
 
 def pack_name(suite: str, seed: int = DEFAULT_SEED, revision: int = GENERATOR_REVISION) -> str:
-    """The folder name of the suite's committed eval pack (:mod:`h2g_bench.synth.eval_packs`)."""
-    return f"{SHARED_EVALUATION.get(suite, suite)}-{revision_tag(revision)}-seed{seed}"
+    """The folder name of the suite's committed eval pack (:mod:`h2g_bench.synth.eval_packs`): the pack of
+    the revision whose evaluation splits it uses (:func:`evaluation_revision`)."""
+    return f"{SHARED_EVALUATION.get(suite, suite)}-{revision_tag(evaluation_revision(revision))}-seed{seed}"
 
 
 def eval_dataset(suite: str, seed: int, revision: int, split: str) -> Path | None:
