@@ -179,7 +179,9 @@ class GeneratorConfig:
     start_grasp_tries: int = 6  # with start_grasps="placed": reachable grasps a hand is placed on per take
     # The generator's reach checks end an IK attempt that has stalled (ArmKinematics.ik's stall_iters;
     # kinematics.STALL_GAIN says how it was calibrated). 0 (revisions 2-4): every attempt runs to its 80
-    # iterations. The executor, and so the oracle's validation replay, never stops early.
+    # iterations; 10 (revision 5); 5 (draft 6: on 1,500 random targets solved from home it loses 3.1 % of
+    # the solves that converge, against 1.1 % at 10, for 17 % fewer iterations; a reach check then takes
+    # its restart). The executor, and so the oracle's validation replay, never stops early.
     ik_stall_iters: int = 0
     # Placed flip holds (flip_grasps="placed") only on grasps an arm reaches at the start, as
     # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first

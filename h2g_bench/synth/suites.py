@@ -125,12 +125,13 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # preset may still change, so its cache folder carries a hash of the preset (a stale draft cache is
 # never reused) and no result on a draft is comparable across commits. Revisions 4 and 5 were drafts
 # until their presets were final (2026-12-18, 2026-12-21).
-# Draft 6 (issue 19 item 5): revision 5 with one random IK restart, not four, in the generator's reach
-# checks (GeneratorConfig.reach_restarts; the executor and so the oracle replay are unchanged). On mini's 42
-# training and validation objects, interleaved with revisions 3 and 5 in two sittings: the same episodes
-# per slot (142 against 141 of 147), flips 38.7 % (revision 5: 36.2 %), pair similarity 0.9562 mean, 11 %
-# less CPU: 2.57x revision 3 against revision 5's 2.26x (docs/data.md, "Draft revision 6").
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1)}
+# Draft 6 (issue 19 item 5): revision 5's episodes from a cheaper reach search. The generator's reach
+# checks take one random IK restart, not four (GeneratorConfig.reach_restarts), and end a solve that has
+# stalled for 5 iterations, not 10 (ik_stall_iters); the executor, and so the oracle replay, takes neither.
+# On mini's 42 training and validation objects each kept the same episodes per slot, flips and similarity,
+# and each cut the CPU by a tenth; together 2.71x revision 3's kept episodes per CPU second on mini (revision 5:
+# 2.30x) and 2.94x on full's training objects 200-241 (2.29x), interleaved (docs/data.md, "Draft revision 6").
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1, ik_stall_iters=5)}
 # A revision that changes only how training episodes are searched keeps an earlier revision's evaluation
 # splits, case for case: its evaluation units are that revision's (its committed eval pack, or generated
 # with its preset by --regenerate-eval), so results on the two revisions score the same test episodes and
