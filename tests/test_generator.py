@@ -362,7 +362,8 @@ def test_draft_6_searches_with_one_ik_restart_and_keeps_revision_5s_evaluation_s
     far[:3, 3] = [1.5, 0.3, 0.9]
     for restarts, attempts in ((4, 5), (1, 2)):
         solves.clear()
-        assert not generator._reachable("left", [far], np.random.default_rng(0), 10, restarts)
+        cfg = replace(GeneratorConfig(), ik_stall_iters=10, reach_restarts=restarts)
+        assert not generator._reachable("left", [far], np.random.default_rng(0), cfg)
         assert len(solves) == attempts
     # evaluation: revision 5's pack by name, revision 5's preset for every evaluation-only unit
     assert suites.pack_name("mini", 0, 6) == suites.pack_name("mini", 0, 5) == "mini-g5-seed0"

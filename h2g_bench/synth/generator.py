@@ -340,19 +340,24 @@ class Rejected(Exception):
 
 
 # ----------------------------------------------------------------------------- helpers
-def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, stall_iters: int = 0,
-               restarts: int = 4) -> bool:
-    """IK along the poses with warm starts (a path the arm can follow without jumping); ``stall_iters``:
-    GeneratorConfig.ik_stall_iters; ``restarts``: the first solve's random restarts (later ones, warm
-    started, take one)."""
+def _reachable(arm: str, poses: list[np.ndarray], rng: np.random.Generator, cfg: GeneratorConfig) -> bool:
+    """IK along the poses with warm starts (a path the arm can follow without jumping), as the generator's
+    reach checks solve: the first pose cold with ``cfg.reach_restarts`` random restarts, the later ones warm
+    started with one, stalled solves ended after ``cfg.ik_stall_iters``."""
     kin = arm_kinematics(arm)
     q = None
     for T in poses:
-        r = kin.ik(T, q, restarts=restarts if q is None else 1, rng=rng, max_iters=80, stall_iters=stall_iters)
+        r = kin.ik(T, q, restarts=cfg.reach_restarts if q is None else 1, rng=rng, max_iters=80,
+                   stall_iters=cfg.ik_stall_iters)
         if not r.success:
             return False
         q = r.q
     return True
+
+
+def _grasp_reachable(arm: str, W: np.ndarray, rng: np.random.Generator, cfg: GeneratorConfig) -> bool:
+    """:func:`_reachable` for a grasp at TCP pose ``W``: the grasp, then its pre-grasp."""
+    return _reachable(arm, [W, _pregrasp(W)], rng, cfg)
 
 
 def _side_arm(O1: np.ndarray) -> str:
@@ -366,10 +371,10 @@ def _arms_first(arm: str) -> tuple[str, ...]:
 
 
 def _endpoints_reachable(arm: str, W1: np.ndarray, W2: np.ndarray, rng: np.random.Generator,
-                         stall_iters: int = 0, restarts: int = 4) -> bool:
+                         cfg: GeneratorConfig) -> bool:
     kin = arm_kinematics(arm)
-    return all(kin.ik(T, None, restarts=restarts, rng=rng, max_iters=80, stall_iters=stall_iters).success
-               for T in (W1, W2))
+    return all(kin.ik(T, None, restarts=cfg.reach_restarts, rng=rng, max_iters=80,
+                      stall_iters=cfg.ik_stall_iters).success for T in (W1, W2))
 
 
 def _target_in_workspace(xy1: tuple[float, float], dist: float, direction: float, rng: np.random.Generator,
@@ -546,7 +551,7 @@ def _fitted_start_grasp(obj: ObjectAsset, hand: HandModel, kind: str, mass: floa
     reachable: list[Grasp] = []
     for gi in rng.permutation(len(feasible))[:40]:
         W = O1 @ feasible[gi].T_obj_tcp
-        if any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts) for a in _arms_first(arm)):
+        if any(_grasp_reachable(a, W, rng, cfg) for a in _arms_first(arm)):
             reachable.append(feasible[gi])
             if len(reachable) == 4:
                 break
@@ -627,8 +632,7 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
         base = grasps[gi]
         if screen_reach:
             W = O1 @ base.T_obj_tcp
-            if not any(_reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts)
-                       for a in arms):
+            if not any(_grasp_reachable(a, W, rng, cfg) for a in arms):
                 continue
         tried += 1
         hg, grasp, c_obj, why = placed_hold(obj, hand, choose_grasp_type(base.width, mass, rng), base, rng,
@@ -655,7 +659,7 @@ def _hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int | None, grasp: Grasp,
         return None, grasp, "centre offset"
     W = O1 @ grasp.T_obj_tcp
     for a in _arms_first(arm):
-        if _reachable(a, [W, _pregrasp(W)], rng, cfg.ik_stall_iters, cfg.reach_restarts):
+        if _grasp_reachable(a, W, rng, cfg):
             return a, grasp, ""
     return None, grasp, "no arm reaches the hold at the start pose"
 
@@ -719,8 +723,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         W2 = O2 @ grasp.T_obj_tcp
         if not (approach_ok(W2) and clears_table(W2, grasp.width)):
             continue
-        arms = [a for a in _arms_first(arm)
-                if _endpoints_reachable(a, W1, W2, rng, cfg.ik_stall_iters, cfg.reach_restarts)]
+        arms = [a for a in _arms_first(arm) if _endpoints_reachable(a, W1, W2, rng, cfg)]
         if not arms:
             continue
         mid = 0.5 * (O1[:3, 3] + O2[:3, 3])
@@ -731,7 +734,7 @@ def _plan_motion(obj: ObjectAsset, kind: str, rng: np.random.Generator, cfg: Gen
         if min(p[2, 3] for p in W_path) < TABLE_TOP_Z + 0.01:
             continue
         for a in arms:
-            if _reachable(a, checks, rng, cfg.ik_stall_iters, cfg.reach_restarts):
+            if _reachable(a, checks, rng, cfg):
                 chosen = (O2, t_obj, O_path, W_path, a)
                 break
         if chosen:
