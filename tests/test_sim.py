@@ -1,5 +1,7 @@
 """The simulated R1 Lite, its kinematics, objects and H2G-Place-v0."""
 
+import dataclasses
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -297,6 +299,46 @@ def test_oracle_replay_through_the_executor_succeeds(env, smoke):
     traj = res.trajectory
     assert traj["tcp_poses"].shape[0] == traj["object_poses"].shape[0] > 50
     assert geodesic_angle(res.trajectory["object_poses"][-1][:3, :3], ep.target_pose[:3, :3]) < 0.35
+
+
+def test_the_arm_choice_without_its_full_report_picks_the_same_arm_and_grasp_from_fewer_solves(smoke, monkeypatch):
+    """The generator's oracle replay keeps only the verdict, so it skips the solves that cannot change the
+    choice (choose_arm(exhaustive=False)); the arm and grasp symmetry must be the full search's, including
+    plans that one arm or neither follows (there the flipped grasp is searched too)."""
+    from h2g_bench.plan import umi_plan
+    from h2g_bench.sim import kinematics
+    from h2g_bench.sim.executor import choose_arm, flipped
+
+    solves = [0]
+    ik = kinematics.ArmKinematics.ik
+
+    def counting(self, *a, **k):
+        solves[0] += 1
+        return ik(self, *a, **k)
+
+    monkeypatch.setattr(kinematics.ArmKinematics, "ik", counting)
+    plans = []
+    for eid in smoke.episode_ids("test")[:6]:
+        plan = umi_plan(smoke.load(eid))
+        far = plan.poses.copy()
+        far[:, 0, 3] += 0.35  # beyond both arms' reach: every candidate fails, the flip pass runs
+        rolled = plan.poses.copy()
+        rolled[:, :3, :3] = rolled[:, :3, :3] @ rot_z(np.radians(150))[:3, :3]
+        plans += [plan, flipped(plan), dataclasses.replace(plan, poses=far, grasp_pose=far[0]),
+                  dataclasses.replace(plan, poses=rolled, grasp_pose=rolled[0])]
+    counts = {True: 0, False: 0}  # the solves of the dataset's own plans, both arms
+    for i, plan in enumerate(plans):
+        for arms in (ARMS, ARMS[::-1], ARMS[:1]):
+            chosen = {}
+            for exhaustive in (True, False):
+                solves[0] = 0
+                arm, flip, report = choose_arm(plan, rng=np.random.default_rng(i), arms=arms, exhaustive=exhaustive)
+                if i % 4 == 0 and len(arms) == 2:
+                    counts[exhaustive] += solves[0]
+                chosen[exhaustive] = (arm, flip)
+                assert exhaustive or sum(1 for v in report.values() if v.get("cut")) <= 1
+            assert chosen[True] == chosen[False], (i, arms)
+    assert counts[False] < 0.8 * counts[True], counts
 
 
 def test_names_are_consistent():

@@ -73,23 +73,33 @@ def flipped(plan: GripperPlan) -> GripperPlan:
 
 
 def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None,
-               arms: tuple[str, ...] = ARMS, stall_iters: int = 0) -> tuple[str, bool, dict]:
+               arms: tuple[str, ...] = ARMS, stall_iters: int = 0, exhaustive: bool = True) -> tuple[str, bool, dict]:
     """The arm and grasp symmetry (as planned, or turned 180° about the approach) that IK follows best.
 
     Fewest failed checkpoints first, then the plan as given over its flip, then the smallest summed
     error; the symmetric variant matters because the wrist roll limits (±165°) can make one of the
     two much easier to follow. ``stall_iters`` ends each check's solve once it stalls
     (:meth:`ArmKinematics.ik`); the executor's own choice runs every solve out (0).
+
+    ``exhaustive=False`` gives the same arm and symmetry from fewer solves: the last candidate checked
+    (no solve follows it, so cutting it leaves no later restart a different ``rng`` state) stops once its
+    count so far cannot beat the best (its key only grows). The report then holds that candidate's
+    counts so far, marked ``"cut"``. The generator's oracle replay, which keeps only the verdict, takes
+    it: there the far arm, failing check after check, was half of the choice's solves.
     """
     rng = rng or np.random.default_rng(0)
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
-    report = {}
+    report: dict[tuple[str, bool], tuple[int, float]] = {}
+    cut: set[tuple[str, bool]] = set()
     for flip in (False, True):
         if flip and min(report.values())[0] == 0:
             break  # the plan as given is followed without failure: its flip can only tie and lose
         p = flipped(plan) if flip else plan
         checks = [_offset(p.grasp_pose, -PREGRASP_OFFSET), p.grasp_pose, *p.poses[idx]]
-        for arm in arms:
+        for i, arm in enumerate(arms):
+            # the last candidate: the flip's last arm, or the plan's last arm once another followed it unfailed
+            last = not exhaustive and i == len(arms) - 1 and (flip or (bool(report) and min(report.values())[0] == 0))
+            best = min((f, fl, e) for (_, fl), (f, e) in report.items()) if last else None
             kin = arm_kinematics(arm)
             q = None
             fails, err = 0, 0.0
@@ -98,10 +108,14 @@ def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator |
                 fails += int(not r.success)
                 err += r.pos_err + 0.1 * r.rot_err
                 q = r.q
+                if best is not None and (fails, flip, err) >= best:  # a later or equal key never wins the min
+                    cut.add((arm, flip))
+                    break
             report[(arm, flip)] = (fails, err)
     # the plan as given wins unless the flipped grasp has strictly fewer failed checkpoints
     arm, flip = min(report, key=lambda k: (report[k][0], k[1], report[k][1]))
-    return arm, flip, {f"{a}{'_flipped' if f else ''}": {"ik_failed_checks": v[0], "ik_error_sum": round(v[1], 5)}
+    return arm, flip, {f"{a}{'_flipped' if f else ''}": {"ik_failed_checks": v[0], "ik_error_sum": round(v[1], 5),
+                                                         **({"cut": True} if (a, f) in cut else {})}
                        for (a, f), v in report.items()}
 
 
@@ -135,15 +149,20 @@ def plan_waypoints(plan: GripperPlan, home: np.ndarray) -> Iterator[tuple[np.nda
         yield hold, 1.0, False
 
 
-def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None) -> ExecutionResult:
-    """Execute ``plan`` for ``episode`` (an id or an Episode) on an ``ee_pose`` env; never raises on physics."""
+def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None, full_arm_report: bool = True) -> ExecutionResult:
+    """Execute ``plan`` for ``episode`` (an id or an Episode) on an ``ee_pose`` env; never raises on physics.
+
+    ``full_arm_report=False``: the arm choice skips the solves that cannot change it (:func:`choose_arm`'s
+    ``exhaustive``), for callers that keep the outcome, not ``metrics["arm_choice"]``: the same episode.
+    """
     plan = plan.validate()
     base = env.unwrapped
     if base.control_mode != "ee_pose":
         raise ValueError("execute() needs an env with control_mode='ee_pose'")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    arm, flip, arm_report = choose_arm(plan, rng=rng, arms=ARMS if plan.arm == "auto" else (plan.arm,))
+    arm, flip, arm_report = choose_arm(plan, rng=rng, arms=ARMS if plan.arm == "auto" else (plan.arm,),
+                                       exhaustive=full_arm_report)
     t_arm = time.perf_counter()
     if flip:
         plan = flipped(plan)

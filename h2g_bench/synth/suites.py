@@ -282,7 +282,7 @@ def oracle_replay(ep, mesh, as_run: bool = True, env=None) -> dict[str, Any]:
     if own:
         env = make_replay_env()
     try:
-        res = execute(env, plan, ep, seed=seed, mesh=mesh)
+        res = execute(env, plan, ep, seed=seed, mesh=mesh, full_arm_report=False)  # the verdict, not the report
     finally:
         if own:
             env.close()
