@@ -284,6 +284,66 @@ def test_tracks_and_occlusion_computed_once_per_frame_are_the_per_track_ones():
                 assert frac == ref
 
 
+def test_the_tracker_drawing_frame_by_frame_is_the_same_tracker():
+    """Draft revision 6 draws the tracker's noise a frame at a time (track_points(draws="per_frame")): other
+    bytes, the same model. Every hidden track's step is one of the three failure modes, exactly; a track
+    hidden at the first frame reports its true pixel; the visible tracks' noise, the hidden ones' drift and
+    the visibility flips match the per-track draws' over 30 scenes."""
+    from h2g_bench.sim.cameras import project
+    from h2g_bench.synth.observe import track_points
+
+    err = {m: {"seen": [], "hidden": []} for m in ("per_track", "per_frame")}
+    flips = []
+    for seed in range(30):
+        pts, nrm, ids, poses, hand, K, T = _demo_scene(seed)
+        true = np.stack([project(G.transform_points(P, pts[ids]), K, T)[0] for P in poses])
+        centre = np.stack([project(h.mean(0), K, T)[0] for h in hand])
+        runs = {m: track_points(pts, nrm, ids, poses, hand, K, T, np.random.default_rng(seed), draws=m) for m in err}
+        a, b = (track_points(pts, nrm, ids, poses, hand, K, T, np.random.default_rng(seed), draws="per_frame")
+                for _ in range(2))
+        assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
+        vis_true = np.stack([_true_visibility(pts, nrm, ids, P, h, K, T) for P, h in zip(poses, hand)])
+        for m, (e, v) in runs.items():
+            if m == "per_frame":
+                flips.append(np.mean(v != vis_true))
+            d = np.linalg.norm(e - true, axis=2)
+            err[m]["seen"].append(d[vis_true])
+            err[m]["hidden"].append(d[~vis_true])
+        # per_frame's hidden steps, exactly: frozen, moved with the hand, or 0.3 of the way to a visible track
+        est = runs["per_frame"][0]
+        for i in range(1, len(est)):
+            seen = np.flatnonzero(vis_true[i])
+            for k in np.flatnonzero(~vis_true[i]):
+                prev, now = est[i - 1, k], est[i, k]
+                options = [prev, prev + (centre[i] - centre[i - 1])]
+                if len(seen):
+                    tgt = true[i, seen[np.argmin(np.linalg.norm(true[i, seen] - prev, axis=1))]]
+                    options.append(prev + 0.3 * (tgt - prev))
+                assert min(np.abs(now - o).max() for o in options) < 1e-9, (seed, i, k)
+        assert np.array_equal(est[0, ~vis_true[0]], true[0, ~vis_true[0]])
+    for part in ("seen", "hidden"):
+        x, y = (np.median(np.concatenate(err[m][part])) for m in err)
+        assert abs(x - y) < 0.15 * x, (part, x, y)
+    assert 0.08 < np.mean(flips) < 0.12  # 10 % of the reported flags are wrong
+    with pytest.raises(ValueError, match="draws"):
+        track_points(pts, nrm, ids, poses, hand, K, T, np.random.default_rng(0), draws="per_pixel")
+
+
+def _true_visibility(pts, nrm, ids, pose, hand, K, T):
+    """track_points' true visibility of each track at one frame (facing the camera, not behind the hand)."""
+    from scipy.spatial import cKDTree
+
+    from h2g_bench.sim.cameras import project
+
+    pw = G.transform_points(pose, pts[ids])
+    nw = nrm[ids] @ pose[:3, :3].T
+    uv, z = project(pw, K, T)
+    facing = np.sum(nw * (T[:3, 3] - pw), axis=1) > 0
+    uv_h, z_h = project(hand, K, T)
+    d, j = cKDTree(uv_h).query(uv, distance_upper_bound=6.0)
+    return facing & ~(np.isfinite(d) & (z_h[np.minimum(j, len(z_h) - 1)] < z - 0.003)) & (z > 0)
+
+
 def _project(p, K, T):
     from h2g_bench.sim.cameras import project
 

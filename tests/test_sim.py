@@ -302,9 +302,9 @@ def test_oracle_replay_through_the_executor_succeeds(env, smoke):
 
 
 def test_the_arm_choice_without_its_full_report_picks_the_same_arm_and_grasp_from_fewer_solves(smoke, monkeypatch):
-    """The generator's oracle replay keeps only the verdict, so it skips the solves that cannot change the
-    choice (choose_arm(exhaustive=False)); the arm and grasp symmetry must be the full search's, including
-    plans that one arm or neither follows (there the flipped grasp is searched too)."""
+    """The executor (runs, the generator's oracle replay) keeps the outcome, not the report, so it skips the
+    solves that cannot change the choice (choose_arm(exhaustive=False)); the arm and grasp symmetry must be
+    the full search's, including plans that one arm or neither follows (there the flip is searched too)."""
     from h2g_bench.plan import umi_plan
     from h2g_bench.sim import kinematics
     from h2g_bench.sim.executor import choose_arm, flipped

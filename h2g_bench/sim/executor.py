@@ -84,8 +84,8 @@ def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator |
     ``exhaustive=False`` gives the same arm and symmetry from fewer solves: the last candidate checked
     (no solve follows it, so cutting it leaves no later restart a different ``rng`` state) stops once its
     count so far cannot beat the best (its key only grows). The report then holds that candidate's
-    counts so far, marked ``"cut"``. The generator's oracle replay, which keeps only the verdict, takes
-    it: there the far arm, failing check after check, was half of the choice's solves.
+    counts so far, marked ``"cut"``. :func:`execute` takes it (rows keep the outcome, not the report): on
+    `mini`'s training episodes the far arm, failing check after check, was 39 % of the choice's CPU.
     """
     rng = rng or np.random.default_rng(0)
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
@@ -149,11 +149,12 @@ def plan_waypoints(plan: GripperPlan, home: np.ndarray) -> Iterator[tuple[np.nda
         yield hold, 1.0, False
 
 
-def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None, full_arm_report: bool = True) -> ExecutionResult:
+def execute(env, plan: GripperPlan, episode, *, seed: int = 0, mesh=None, full_arm_report: bool = False) -> ExecutionResult:
     """Execute ``plan`` for ``episode`` (an id or an Episode) on an ``ee_pose`` env; never raises on physics.
 
-    ``full_arm_report=False``: the arm choice skips the solves that cannot change it (:func:`choose_arm`'s
-    ``exhaustive``), for callers that keep the outcome, not ``metrics["arm_choice"]``: the same episode.
+    The arm choice skips the solves that cannot change it (:func:`choose_arm`'s ``exhaustive=False``: the
+    same arm and grasp, so the same episode; no row stores ``metrics["arm_choice"]``), unless
+    ``full_arm_report``, where every candidate's counts are wanted in ``metrics["arm_choice"]``.
     """
     plan = plan.validate()
     base = env.unwrapped

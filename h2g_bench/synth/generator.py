@@ -74,6 +74,7 @@ from h2g_bench.synth.hand import HandModel, HandPose, open_pose
 from h2g_bench.synth.motion import FPS, deviate_poses, object_path, time_warp
 from h2g_bench.synth.observe import (
     MIN_ADULT_SCALE,
+    TRACKER_DRAWS,
     DepthNoise,
     EstimatorNoise,
     PoseTrackerNoise,
@@ -214,6 +215,10 @@ class GeneratorConfig:
     # RGB-D capture (revision 4): each track also carries the depth camera's reading at its reported
     # pixel (object_tracks_depth, observe.depth_at_pixels / DepthNoise); revisions 2, 3 store none.
     track_depth: bool = False
+    # The order of the point tracker's random draws (observe.track_points): "per_track" (revisions 2-5)
+    # track by track within each frame, "per_frame" (draft 6) each kind of draw for a frame's tracks at
+    # once — the same tracker model and noise, a tenth of its time, other bytes.
+    tracker_draws: str = "per_track"
     # Store the tracks and their depth readings as float16 (revision 4): noisy observations (2 px,
     # millimetres of depth noise) lose nothing at float16's 0.5 px / 1 mm steps, and the evaluation
     # splits then fit the ≤ 80 MB a committed eval pack may take. Revisions 2, 3: float32.
@@ -237,7 +242,7 @@ class GeneratorConfig:
                               ("hand_fit_jacobian", JACOBIANS),
                               ("object_pose_observation", ("exact", "tracked")),
                               ("flip_grasps", ("fit", "hand_first", "placed")),
-                              ("start_grasps", ("fit", "placed"))):
+                              ("start_grasps", ("fit", "placed")), ("tracker_draws", TRACKER_DRAWS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
         if not 0.0 <= self.flip_capable_share < 1.0:
@@ -931,7 +936,7 @@ def _observe(obj: ObjectAsset, human: _HumanDemo, hand: HandModel, task: _Task, 
     track_ids = np.sort(np.random.default_rng(derive_seed(seed, "tracks")).choice(
         len(obj.points), cfg.track_points, replace=False))
     tracks, vis = track_points(obj.points, obj.normals, track_ids, human.object_poses, human.points, K, T_wc,
-                               np.random.default_rng(derive_seed(seed, "tracker")))
+                               np.random.default_rng(derive_seed(seed, "tracker")), draws=cfg.tracker_draws)
     O1, O2 = task.O1, task.O2
     if cfg.object_pose_observation == "tracked":
         O1, O2 = _tracked_object_poses(obj_pts_world, human, K, T_wc, task, seed)

@@ -142,10 +142,26 @@ def observe_hand(true_points: np.ndarray, true_kp: np.ndarray, point_joint: np.n
     return pts, kp, valid
 
 
+TRACKER_DRAWS = ("per_track", "per_frame")
+
+
 def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_ids: np.ndarray,
                  object_poses: np.ndarray, hand_points_world: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray,
-                 rng: np.random.Generator, pixel_sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
-    """2-D tracks (N, K, 2) and reported visibility (N, K) for the chosen object points."""
+                 rng: np.random.Generator, pixel_sigma: float = 2.0,
+                 draws: str = "per_track") -> tuple[np.ndarray, np.ndarray]:
+    """2-D tracks (N, K, 2) and reported visibility (N, K) for the chosen object points.
+
+    A visible track reports its pixel with Gaussian noise (and, when it reappears, either relocks or
+    keeps the offset it had drifted to); a hidden one freezes, follows the hand's image motion or
+    drifts toward the nearest visible track, as point trackers fail under occlusion; 10 % of the
+    reported visibility flags are wrong. ``draws`` is only the order of the random draws:
+    ``"per_track"`` (every listed revision's bytes) draws track by track within a frame,
+    ``"per_frame"`` (GeneratorConfig.tracker_draws, draft revision 6) each kind of draw for a frame's
+    tracks at once — the same process, a tenth of the time (a per-track loop was 4 % of generating a
+    training episode).
+    """
+    if draws not in TRACKER_DRAWS:
+        raise ValueError(f"track_points: draws must be one of {TRACKER_DRAWS}, got {draws!r}")
     n = len(object_poses)
     local = object_points[track_ids]
     normals = object_normals[track_ids]
@@ -163,6 +179,10 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
         hidden_by_hand = np.isfinite(d) & (z_h[np.minimum(j, len(z_h) - 1)] < z - 0.003)
         vis_true[i] = facing & ~hidden_by_hand & (z > 0)
         out[i] = uv
+    if draws == "per_frame":
+        est = _tracker_per_frame(out, vis_true, hand_points_world, K, T_world_cam, rng, pixel_sigma)
+        flip = rng.random(vis_true.shape) < 0.10
+        return est, vis_true ^ flip
     # tracker dynamics
     est = np.empty_like(out)
     offset = np.zeros((len(track_ids), 2))
@@ -198,6 +218,42 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
                         est[i, k] = prev
     flip = rng.random(vis_true.shape) < 0.10
     return est, vis_true ^ flip
+
+
+def _tracker_per_frame(out: np.ndarray, vis_true: np.ndarray, hand_points_world: np.ndarray, K: np.ndarray,
+                       T_world_cam: np.ndarray, rng: np.random.Generator, pixel_sigma: float) -> np.ndarray:
+    """:func:`track_points`' tracker with ``draws="per_frame"``: the per-track dynamics, frame by frame
+    with the tracks as arrays. Each frame draws the reappearing tracks' relock coins, then the visible
+    tracks' pixel noise, then the newly hidden tracks' failure modes, each in track order."""
+    est = np.empty_like(out)
+    offset = np.zeros((out.shape[1], 2))
+    mode = np.zeros(out.shape[1], dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
+    centre = project(hand_points_world.mean(axis=1), K, T_world_cam)[0]  # the hand's image position per frame
+    for i in range(len(out)):
+        vis = vis_true[i]
+        seen = np.flatnonzero(vis)
+        if i == 0:
+            est[0] = out[0]
+            est[0, seen] += rng.normal(scale=pixel_sigma, size=(len(seen), 2))
+            continue
+        back = np.flatnonzero(vis & ~vis_true[i - 1])  # reappearance: relock or keep an offset
+        keep = rng.random(len(back)) >= 0.5
+        offset[back] = np.where(keep[:, None], est[i - 1, back] - out[i, back], 0.0)
+        est[i, seen] = out[i, seen] + offset[seen] + rng.normal(scale=pixel_sigma, size=(len(seen), 2))
+        lost = np.flatnonzero(~vis & vis_true[i - 1])
+        mode[lost] = rng.choice(3, size=len(lost), p=[0.4, 0.35, 0.25])
+        hidden = np.flatnonzero(~vis)
+        prev = est[i - 1, hidden]
+        m = mode[hidden]
+        res = prev.copy()
+        res[m == 1] += centre[i] - centre[i - 1]  # follow the hand's image motion
+        drift = np.flatnonzero(m == 2)
+        if len(drift) and len(seen):  # toward the nearest visible tracked point
+            pts = out[i, seen]
+            tgt = pts[np.argmin(np.linalg.norm(prev[drift, None, :] - pts[None], axis=2), axis=1)]
+            res[drift] = prev[drift] + 0.3 * (tgt - prev[drift])
+        est[i, hidden] = res
+    return est
 
 
 @dataclass(frozen=True)

@@ -131,7 +131,9 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # On mini's 42 training and validation objects each kept the same episodes per slot, flips and similarity,
 # and each cut the CPU by a tenth; together 2.71x revision 3's kept episodes per CPU second on mini (revision 5:
 # 2.30x) and 2.94x on full's training objects 200-241 (2.29x), interleaved (docs/data.md, "Draft revision 6").
-DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1, ik_stall_iters=5)}
+# It also draws the point tracker's noise frame by frame (tracker_draws="per_frame"): the same tracker, other bytes.
+DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1, ik_stall_iters=5,
+                                                          tracker_draws="per_frame")}
 # A revision that changes only how training episodes are searched keeps an earlier revision's evaluation
 # splits, case for case: its evaluation units are that revision's (its committed eval pack, or generated
 # with its preset by --regenerate-eval), so results on the two revisions score the same test episodes and
@@ -282,7 +284,7 @@ def oracle_replay(ep, mesh, as_run: bool = True, env=None) -> dict[str, Any]:
     if own:
         env = make_replay_env()
     try:
-        res = execute(env, plan, ep, seed=seed, mesh=mesh, full_arm_report=False)  # the verdict, not the report
+        res = execute(env, plan, ep, seed=seed, mesh=mesh)
     finally:
         if own:
             env.close()
