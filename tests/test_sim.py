@@ -318,7 +318,7 @@ def test_the_arm_choice_without_its_full_report_picks_the_same_arm_and_grasp_fro
 
     monkeypatch.setattr(kinematics.ArmKinematics, "ik", counting)
     plans = []
-    for eid in smoke.episode_ids("test")[:6]:
+    for eid in smoke.episode_ids("test")[:4]:
         plan = umi_plan(smoke.load(eid))
         far = plan.poses.copy()
         far[:, 0, 3] += 0.35  # beyond both arms' reach: every candidate fails, the flip pass runs

@@ -72,20 +72,54 @@ def flipped(plan: GripperPlan) -> GripperPlan:
                        width=plan.width, info=dict(plan.info, flipped=True))
 
 
+class _WouldDraw(Exception):
+    """A solve asked :class:`_NoDraws` for a random restart."""
+
+
+class _NoDraws:
+    """An ``rng`` that refuses every draw: IK that never restarts (every check converging on its first
+    attempt) gives the same answer whatever generator it was handed, so a candidate checked with this
+    one is checked as it would be after any other candidate's draws."""
+
+    def uniform(self, *args, **kwargs):
+        raise _WouldDraw
+
+
+def _follow(kin, checks: list[np.ndarray], rng, stall_iters: int, flip: bool,
+            beat: tuple | None = None, ties_win: bool = False) -> tuple[int, float, bool]:
+    """(failed checks, summed error, whether it was cut) of one arm following ``checks``, each solve warm
+    started from the last. ``beat``: stop once the key so far, (fails, flip, error), which only grows,
+    can no longer come out below it (or equal to it, for a candidate that wins ties: ``ties_win``)."""
+    q = None
+    fails, err = 0, 0.0
+    for T in checks:
+        r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, stall_iters=stall_iters)
+        fails += int(not r.success)
+        err += r.pos_err + 0.1 * r.rot_err
+        q = r.q
+        if beat is not None and ((fails, flip, err) > beat if ties_win else (fails, flip, err) >= beat):
+            return fails, err, True
+    return fails, err, False
+
+
 def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator | None = None,
                arms: tuple[str, ...] = ARMS, stall_iters: int = 0, exhaustive: bool = True) -> tuple[str, bool, dict]:
     """The arm and grasp symmetry (as planned, or turned 180° about the approach) that IK follows best.
 
     Fewest failed checkpoints first, then the plan as given over its flip, then the smallest summed
-    error; the symmetric variant matters because the wrist roll limits (±165°) can make one of the
-    two much easier to follow. ``stall_iters`` ends each check's solve once it stalls
-    (:meth:`ArmKinematics.ik`); the executor's own choice runs every solve out (0).
+    error (on a tie, the arm listed first); the symmetric variant matters because the wrist roll limits
+    (±165°) can make one of the two much easier to follow. ``stall_iters`` ends each check's solve once
+    it stalls (:meth:`ArmKinematics.ik`); the executor's own choice runs every solve out (0).
 
-    ``exhaustive=False`` gives the same arm and symmetry from fewer solves: the last candidate checked
-    (no solve follows it, so cutting it leaves no later restart a different ``rng`` state) stops once its
-    count so far cannot beat the best (its key only grows). The report then holds that candidate's
-    counts so far, marked ``"cut"``. :func:`execute` takes it (rows keep the outcome, not the report): on
-    `mini`'s training episodes the far arm, failing check after check, was 39 % of the choice's CPU.
+    ``exhaustive=False`` gives the same arm and symmetry from fewer solves, skipping only solves that
+    cannot change it. The arms draw their random restarts from one ``rng`` in turn, so a candidate may be
+    cut short only where no later solve would see the draws it skipped: (1) the last arm of the plan as
+    given checked first with an rng that refuses draws — if every check converges without a restart,
+    its result is the one it would have had after the first arm, and the first arm then stops once it
+    cannot beat it; (2) otherwise the last candidate checked stops once it cannot beat the best. The
+    report then holds a cut candidate's counts so far, marked ``"cut"``. :func:`execute` takes it (rows
+    keep the outcome, not the report): on `mini`'s training episodes the arm out of reach, failing check
+    after check, was most of the choice's CPU.
     """
     rng = rng or np.random.default_rng(0)
     idx = np.unique(np.linspace(0, len(plan.poses) - 1, n_checks).astype(int))
@@ -96,22 +130,27 @@ def choose_arm(plan: GripperPlan, n_checks: int = 12, rng: np.random.Generator |
             break  # the plan as given is followed without failure: its flip can only tie and lose
         p = flipped(plan) if flip else plan
         checks = [_offset(p.grasp_pose, -PREGRASP_OFFSET), p.grasp_pose, *p.poses[idx]]
+        if not exhaustive and not flip and len(arms) == 2:
+            try:  # (1): the second arm first, if it needs no draw
+                second = _follow(arm_kinematics(arms[1]), checks, _NoDraws(), stall_iters, flip)
+            except _WouldDraw:
+                second = None
+            if second is not None:  # no restart, so every check converged: (0, error)
+                f, e, was_cut = _follow(arm_kinematics(arms[0]), checks, rng, stall_iters, flip,
+                                        beat=(second[0], flip, second[1]), ties_win=True)
+                report[(arms[0], flip)] = (f, e)
+                report[(arms[1], flip)] = second[:2]
+                if was_cut:
+                    cut.add((arms[0], flip))
+                continue
         for i, arm in enumerate(arms):
-            # the last candidate: the flip's last arm, or the plan's last arm once another followed it unfailed
+            # (2): the flip's last arm, or the plan's last arm once another followed it unfailed
             last = not exhaustive and i == len(arms) - 1 and (flip or (bool(report) and min(report.values())[0] == 0))
             best = min((f, fl, e) for (_, fl), (f, e) in report.items()) if last else None
-            kin = arm_kinematics(arm)
-            q = None
-            fails, err = 0, 0.0
-            for T in checks:
-                r = kin.ik(T, q, restarts=4 if q is None else 1, rng=rng, stall_iters=stall_iters)
-                fails += int(not r.success)
-                err += r.pos_err + 0.1 * r.rot_err
-                q = r.q
-                if best is not None and (fails, flip, err) >= best:  # a later or equal key never wins the min
-                    cut.add((arm, flip))
-                    break
-            report[(arm, flip)] = (fails, err)
+            f, e, was_cut = _follow(arm_kinematics(arm), checks, rng, stall_iters, flip, beat=best)
+            report[(arm, flip)] = (f, e)
+            if was_cut:
+                cut.add((arm, flip))
     # the plan as given wins unless the flipped grasp has strictly fewer failed checkpoints
     arm, flip = min(report, key=lambda k: (report[k][0], k[1], report[k][1]))
     return arm, flip, {f"{a}{'_flipped' if f else ''}": {"ik_failed_checks": v[0], "ik_error_sum": round(v[1], 5),
