@@ -132,7 +132,8 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # and each cut the CPU by a tenth; together 2.71x revision 3's kept episodes per CPU second on mini (revision 5:
 # 2.30x) and 2.94x on full's training objects 200-241 (2.29x), interleaved (docs/data.md, "Draft revision 6").
 # It also draws the point tracker's noise frame by frame (tracker_draws="per_frame": the same tracker, other
-# bytes); with that and the executor's cheaper arm choice (every revision), 2.81x on mini (revision 5: 2.37x).
+# bytes); with that and the executor's cheaper arm choice (every revision), 2.81x on mini (revision 5: 2.37x)
+# and 3.00x on full 200-241 (2.27x).
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1, ik_stall_iters=5,
                                                           tracker_draws="per_frame")}
 # A revision that changes only how training episodes are searched keeps an earlier revision's evaluation
