@@ -25,6 +25,7 @@ SAMPLES: dict[str, tuple] = {
     "h2g_bench._gl.RenderBackendError": ("No headless OpenGL backend found",),
     "h2g_bench.cli.CLIError": ("unknown suite 'x'; known: smoke, mini",),
     "h2g_bench.synth.generator.Rejected": ("pair similarity 0.512 below 0.6",),
+    "h2g_bench.sim.executor._WouldDraw": (),
     "h2g_bench.data.schema.DatasetError": ("/data/episodes/a.npz", "hand_points", "expected shape (*, *, 3)"),
     "h2g_bench.plan.PlanError": ("poses contain 3 non-finite values",),
     "h2g_bench.process_pool.WorkerStartupError": ("workers died before their first task",),
