@@ -179,22 +179,27 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
         hidden_by_hand = np.isfinite(d) & (z_h[np.minimum(j, len(z_h) - 1)] < z - 0.003)
         vis_true[i] = facing & ~hidden_by_hand & (z > 0)
         out[i] = uv
-    if draws == "per_frame":
-        est = _tracker_per_frame(out, vis_true, hand_points_world, K, T_world_cam, rng, pixel_sigma)
-        flip = rng.random(vis_true.shape) < 0.10
-        return est, vis_true ^ flip
-    # tracker dynamics
+    tracker = _tracker_per_frame if draws == "per_frame" else _tracker_per_track
+    est = tracker(out, vis_true, hand_points_world, K, T_world_cam, rng, pixel_sigma)
+    flip = rng.random(vis_true.shape) < 0.10
+    return est, vis_true ^ flip
+
+
+def _tracker_per_track(out: np.ndarray, vis_true: np.ndarray, hand_points_world: np.ndarray, K: np.ndarray,
+                       T_world_cam: np.ndarray, rng: np.random.Generator, pixel_sigma: float) -> np.ndarray:
+    """:func:`track_points`' tracker with ``draws="per_track"`` (every listed revision's bytes): the
+    dynamics track by track within each frame, drawing as each track needs."""
     est = np.empty_like(out)
-    offset = np.zeros((len(track_ids), 2))
-    mode = np.zeros(len(track_ids), dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
-    for i in range(n):
+    offset = np.zeros((out.shape[1], 2))
+    mode = np.zeros(out.shape[1], dtype=int)  # 0 freeze, 1 follow hand, 2 drift to visible
+    for i in range(len(out)):
         # once per frame for all its tracks (once per track, they were a tenth of a kept episode's generation
         # time): the hand's image motion since the frame before, and the visible tracks
         if i > 0:
             motion = project(hand_points_world[i].mean(0), K, T_world_cam)[0] - \
                 project(hand_points_world[i - 1].mean(0), K, T_world_cam)[0]
         visible = np.flatnonzero(vis_true[i])
-        for k in range(len(track_ids)):
+        for k in range(out.shape[1]):
             if vis_true[i, k]:
                 if i > 0 and not vis_true[i - 1, k]:  # reappearance: relock or keep an offset
                     offset[k] = 0.0 if rng.random() < 0.5 else est[i - 1, k] - out[i, k]
@@ -216,8 +221,7 @@ def track_points(object_points: np.ndarray, object_normals: np.ndarray, track_id
                         est[i, k] = prev + 0.3 * (tgt - prev)
                     else:
                         est[i, k] = prev
-    flip = rng.random(vis_true.shape) < 0.10
-    return est, vis_true ^ flip
+    return est
 
 
 def _tracker_per_frame(out: np.ndarray, vis_true: np.ndarray, hand_points_world: np.ndarray, K: np.ndarray,
