@@ -31,6 +31,7 @@ not depend on the number of worker processes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -188,6 +189,13 @@ class GeneratorConfig:
     # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first
     # flip_grasp_tries grasps get a hand, and a hold out of reach is rejected after it was placed.
     hold_reach_screen: bool = False
+    # A placed hold (_placed_hold_on) is not tried on a grasp whose TCP the table back-off
+    # (grasping.table_feasible_grasps, up to 3 cm along the approach) moved more than this from its contacts'
+    # midpoint: the hand is aimed at the TCP, so it reaches for a point that far off the object, and the hold
+    # rarely pairs. None (every listed revision): no such screen. 0.02 m (draft 6): on mini's 42 training and
+    # validation objects (draft 6 before it), grasps backed off 20-30 mm took 38 % of the placed holds' CPU
+    # time for 11 % of the usable holds (1.2 s per usable hold against 0.2 s below 20 mm; docs/data.md).
+    hold_max_backoff: float | None = None
     # The random IK restarts of each generator reach check's first, cold solve (the placed holds' reach
     # screen, the hold, the motion's end poses and path), after the one from the arm's home pose. 4: every
     # listed revision. Why fewer (draft revision 6, issue 19 item 5): on mini's training units 0-23
@@ -250,6 +258,8 @@ class GeneratorConfig:
         for name in ("flip_grasp_tries", "start_grasp_tries"):
             if getattr(self, name) < 1:
                 raise ValueError(f"GeneratorConfig.{name} must be at least 1, not {getattr(self, name)}")
+        if self.hold_max_backoff is not None and not self.hold_max_backoff >= 0:
+            raise ValueError(f"GeneratorConfig.hold_max_backoff must be None or at least 0 m, not {self.hold_max_backoff}")
         if self.reach_restarts < 0:
             raise ValueError(f"GeneratorConfig.reach_restarts must be at least 0, not {self.reach_restarts}")
         if not 0.0 <= self.imitation_regrasp_deg <= 180.0:
@@ -626,12 +636,16 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
     ``screen_reach``: a grasp no arm reaches at the start is passed over before a hand is placed on it
     (a hand costs ~65 ms, a reach check a few), and does not count as a try; the final hold, which the
     UMI's imitation moves by up to the centre bound, is checked again. Without it (revision 4's flips)
-    the first ``tries`` grasps get a hand whether or not the robot can reach them."""
+    the first ``tries`` grasps get a hand whether or not the robot can reach them. ``cfg.hold_max_backoff``
+    passes over grasps the table backed off further than that (before the draws of the tries, so those
+    stay in their order)."""
     from h2g_bench.synth.hand_first import placed_hold
 
     arm = _side_arm(O1)
     arms = _arms_first(arm)
     order = rng.permutation(len(grasps))
+    if cfg.hold_max_backoff is not None:  # passed over before the reach screen and the tries
+        order = order[[_backoff(grasps[gi]) <= cfg.hold_max_backoff for gi in order]]
     why, tried = ("no grasp reachable by either arm at the start pose" if screen_reach else "no try"), 0
     for gi in order[:40] if screen_reach else order[:tries]:
         base = grasps[gi]
@@ -649,6 +663,13 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
         if tried == tries:
             break
     return None, why
+
+
+def _backoff(grasp: Grasp) -> float:
+    """How far the table back-off moved ``grasp``'s TCP from its contacts' midpoint, where a sampled antipodal
+    grasp has it (0 for a grasp not backed off, up to the sampler's rounding)."""
+    d = grasp.T_obj_tcp[:3, 3] - 0.5 * (grasp.contacts[0] + grasp.contacts[1])
+    return math.sqrt(d.dot(d))
 
 
 def _hold_usable(obj: ObjectAsset, O1: np.ndarray, k2: int | None, grasp: Grasp, c_obj: np.ndarray, arm: str,
