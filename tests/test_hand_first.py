@@ -9,7 +9,7 @@ import trimesh
 
 from h2g_bench.geometry import transform_points
 from h2g_bench.grasping import table_feasible_grasps
-from h2g_bench.synth.generator import ObjectAsset, grasps_fitting_face
+from h2g_bench.synth.generator import GeneratorConfig, ObjectAsset, grasps_fitting_face
 from h2g_bench.synth.hand import HandModel
 from h2g_bench.synth.hand_first import flip_approaches, grasp_through, hand_first_flip_grasp, tipping_axis
 
@@ -314,3 +314,41 @@ def test_keep_best_re_aims_go_on_past_a_worse_landing_and_keep_the_nearest(monke
     hg, c = hand_first._reaim(None, "tripod", None, centre, None, None, 0.0, "first", first,
                                         lambda h: h, reaims=6, max_offset=0.0065, keep_best=True)
     assert len(aims) == 2 and hg == "first" and np.allclose(c, first)
+
+
+def test_a_placed_hold_is_not_tried_on_a_grasp_the_table_backed_off_further_than_the_bound(box, monkeypatch):
+    """GeneratorConfig.hold_max_backoff (draft revision 6): the hand aims at a grasp's TCP, which the table
+    back-off moves off the object, so a grasp backed off further than the bound gets no hand; every other
+    grasp still gets its try, and without a bound the backed-off ones are tried too."""
+    from dataclasses import replace
+
+    from h2g_bench.grasping import _table_feasibility
+    from h2g_bench.synth import generator, hand_first
+
+    O1 = box.resting_pose(0, 0.3, (0.35, 0.0))
+    feasible = table_feasible_grasps(O1, box.grasps)
+    back = np.array([generator._backoff(g) for g in feasible])
+    ok, shift = _table_feasibility(O1, box.grasps, 0.03)
+    assert np.allclose(back, shift[ok], atol=1e-9)  # the back-off measured is the table's shift
+    assert np.all(back[shift[ok] == 0] == 0)  # a grasp not backed off sits on its contacts' midpoint
+    assert (back > 0.01).any() and (back <= 0.01).any()
+    tried: list[float] = []
+
+    def placed_hold(obj, hand, grasp_type, grasp, *args, **kwargs):
+        tried.append(generator._backoff(grasp))
+        return None, None, None, "not placed here"
+
+    monkeypatch.setattr(hand_first, "placed_hold", placed_hold)
+    hand = HandModel(0.19, "right", 778, seed=0)
+    for bound in (None, 0.01):
+        tried.clear()
+        cfg = replace(GeneratorConfig(), hold_max_backoff=bound)
+        found, why = generator._placed_hold_on(box, hand, feasible, O1, None, 0.1, np.random.default_rng(0), cfg,
+                                               len(feasible), False)
+        assert found is None and why == "not placed here"
+        if bound is None:
+            assert len(tried) == len(feasible) and max(tried) > 0.01
+        else:
+            assert len(tried) == int((back <= bound).sum()) and max(tried) <= bound
+    with pytest.raises(ValueError, match="hold_max_backoff"):
+        GeneratorConfig(hold_max_backoff=-0.01)

@@ -196,6 +196,7 @@ class GeneratorConfig:
     # validation objects (draft 6 before it), grasps backed off 20-30 mm took 38 % of the placed holds' CPU
     # time for 11 % of the usable holds (1.2 s per usable hold against 0.2 s below 20 mm; docs/data.md).
     hold_max_backoff: float | None = None
+    hold_far_backoff: str = "skip"  # such grasps: "skip" (no hand), or "last" (tried after every other one)
     # The random IK restarts of each generator reach check's first, cold solve (the placed holds' reach
     # screen, the hold, the motion's end poses and path), after the one from the arm's home pose. 4: every
     # listed revision. Why fewer (draft revision 6, issue 19 item 5): on mini's training units 0-23
@@ -250,7 +251,8 @@ class GeneratorConfig:
                               ("hand_fit_jacobian", JACOBIANS),
                               ("object_pose_observation", ("exact", "tracked")),
                               ("flip_grasps", ("fit", "hand_first", "placed")),
-                              ("start_grasps", ("fit", "placed")), ("tracker_draws", TRACKER_DRAWS)):
+                              ("start_grasps", ("fit", "placed")), ("tracker_draws", TRACKER_DRAWS),
+                              ("hold_far_backoff", ("skip", "last"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"GeneratorConfig.{name} must be one of {allowed}, not {getattr(self, name)!r}")
         if not 0.0 <= self.flip_capable_share < 1.0:
@@ -644,8 +646,9 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
     arm = _side_arm(O1)
     arms = _arms_first(arm)
     order = rng.permutation(len(grasps))
-    if cfg.hold_max_backoff is not None:  # passed over before the reach screen and the tries
-        order = order[[_backoff(grasps[gi]) <= cfg.hold_max_backoff for gi in order]]
+    if cfg.hold_max_backoff is not None:  # before the reach screen and the tries
+        near = np.array([_backoff(grasps[gi]) <= cfg.hold_max_backoff for gi in order], dtype=bool)
+        order = order[near] if cfg.hold_far_backoff == "skip" else np.concatenate([order[near], order[~near]])
     why, tried = ("no grasp reachable by either arm at the start pose" if screen_reach else "no try"), 0
     for gi in order[:40] if screen_reach else order[:tries]:
         base = grasps[gi]
