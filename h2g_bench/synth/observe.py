@@ -81,16 +81,24 @@ def observe_object_pose(T_true: np.ndarray, T_world_cam: np.ndarray, occlusion: 
     return out
 
 
+def _past(bound: float) -> float:
+    """A nearest-neighbour query's ``distance_upper_bound`` for a caller that only uses distances below
+    ``bound``: a little past it, so that every distance up to ``bound`` is found as the unbounded query finds
+    it (the same nearest point, the same arithmetic) and the rest come back as inf, which the caller maps as
+    it maps any distance past ``bound``. The tree then skips the far branches: half the query's time."""
+    return float(bound) * (1.0 + 1e-6) + 1e-12
+
+
 def contact_map(object_points_world: np.ndarray, hand_points_world: np.ndarray, d_max: float = CONTACT_DMAX) -> np.ndarray:
     """m_j = clip(1 − d_j / d_max, 0, 1), d_j = distance from object point j to the nearest hand point."""
-    d, _ = cKDTree(hand_points_world).query(object_points_world)
+    d, _ = cKDTree(hand_points_world).query(object_points_world, distance_upper_bound=_past(d_max))
     return np.clip(1.0 - d / d_max, 0.0, 1.0)
 
 
 def hand_contact_centre(hand_points_world: np.ndarray, object_points_world: np.ndarray,
                         threshold: float = CONTACT_THRESHOLD) -> np.ndarray | None:
     """Centroid of the hand points within ``threshold`` of the object (appendix Eq. for d^h)."""
-    d, _ = cKDTree(object_points_world).query(hand_points_world)
+    d, _ = cKDTree(object_points_world).query(hand_points_world, distance_upper_bound=_past(threshold))
     near = d < threshold
     if not np.any(near):
         return None
