@@ -346,18 +346,19 @@ def test_a_draft_revision_is_opt_in_and_its_cache_folder_names_its_preset(monkey
 
 def test_draft_6_searches_with_one_ik_restart_and_keeps_revision_5s_evaluation_splits(monkeypatch, tmp_path):
     """Draft 6 (issue 19 item 5) is revision 5 with one random IK restart, not four, in the generator's reach
-    checks, their stalled solves stopped after 5 iterations, not 10, and the tracker's noise drawn frame by
-    frame, and nothing else; it keeps revision 5's
-    evaluation splits (its pack, and revision 5's preset where they are generated here), so the two revisions'
+    checks, their stalled solves stopped after 5 iterations, not 10, the tracker's noise drawn frame by
+    frame and holds on grasps backed off over 20 mm from the table tried last, and nothing else; it keeps
+    revision 5's evaluation splits (its pack, and revision 5's preset where they are generated here), so the two revisions'
     results score the same test episodes."""
     from h2g_bench.sim.kinematics import ArmKinematics
     from h2g_bench.synth import generator, suites
 
     r5, r6 = suites.REVISIONS[5], suites.DRAFT_REVISIONS[6]
-    assert {k for k, v in r6.to_json().items() if r5.to_json()[k] != v} == {"reach_restarts", "ik_stall_iters",
-                                                                          "tracker_draws"}
+    assert {k for k, v in r6.to_json().items() if r5.to_json()[k] != v} == {
+        "reach_restarts", "ik_stall_iters", "tracker_draws", "hold_max_backoff", "hold_far_backoff"}
     assert (r5.reach_restarts, r6.reach_restarts, r5.ik_stall_iters, r6.ik_stall_iters) == (4, 1, 10, 5)
     assert (r5.tracker_draws, r6.tracker_draws) == ("per_track", "per_frame")
+    assert (r5.hold_max_backoff, r6.hold_max_backoff, r6.hold_far_backoff) == (None, 0.02, "last")
     # the setting reaches the solver: an unreachable pose costs the home attempt plus `restarts` more
     solves, dls = [], ArmKinematics._dls
     monkeypatch.setattr(ArmKinematics, "_dls", lambda self, *a, **k: solves.append(1) or dls(self, *a, **k))

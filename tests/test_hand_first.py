@@ -318,8 +318,9 @@ def test_keep_best_re_aims_go_on_past_a_worse_landing_and_keep_the_nearest(monke
 
 def test_a_placed_hold_is_not_tried_on_a_grasp_the_table_backed_off_further_than_the_bound(box, monkeypatch):
     """GeneratorConfig.hold_max_backoff (draft revision 6): the hand aims at a grasp's TCP, which the table
-    back-off moves off the object, so a grasp backed off further than the bound gets no hand; every other
-    grasp still gets its try, and without a bound the backed-off ones are tried too."""
+    back-off moves off the object, so a grasp backed off further than the bound gets no hand
+    (``hold_far_backoff="skip"``) or its hand after every other grasp's (``"last"``); without a bound the
+    backed-off ones are tried among the rest."""
     from dataclasses import replace
 
     from h2g_bench.grasping import _table_feasibility
@@ -340,15 +341,20 @@ def test_a_placed_hold_is_not_tried_on_a_grasp_the_table_backed_off_further_than
 
     monkeypatch.setattr(hand_first, "placed_hold", placed_hold)
     hand = HandModel(0.19, "right", 778, seed=0)
-    for bound in (None, 0.01):
+    near = int((back <= 0.01).sum())
+    for bound, far in ((None, "skip"), (0.01, "skip"), (0.01, "last")):
         tried.clear()
-        cfg = replace(GeneratorConfig(), hold_max_backoff=bound)
+        cfg = replace(GeneratorConfig(), hold_max_backoff=bound, hold_far_backoff=far)
         found, why = generator._placed_hold_on(box, hand, feasible, O1, None, 0.1, np.random.default_rng(0), cfg,
                                                len(feasible), False)
         assert found is None and why == "not placed here"
-        if bound is None:
-            assert len(tried) == len(feasible) and max(tried) > 0.01
+        if bound is None:  # in the permutation's order, backed-off ones among the first
+            assert len(tried) == len(feasible) and max(tried[:near]) > 0.01
+        elif far == "skip":
+            assert len(tried) == near and max(tried) <= bound
         else:
-            assert len(tried) == int((back <= bound).sum()) and max(tried) <= bound
+            assert len(tried) == len(feasible) and max(tried[:near]) <= bound < min(tried[near:])
     with pytest.raises(ValueError, match="hold_max_backoff"):
         GeneratorConfig(hold_max_backoff=-0.01)
+    with pytest.raises(ValueError, match="hold_far_backoff"):
+        GeneratorConfig(hold_far_backoff="first")
