@@ -53,12 +53,6 @@ def gripper_points(width: float, gripper: ParallelGripper = UMI, open_margin: fl
     return fingers, palm
 
 
-def _frame(x: np.ndarray, z_hint: np.ndarray) -> np.ndarray:
-    z = normalize(z_hint - np.dot(z_hint, x) * x)
-    y = cross3(z, x)
-    return np.stack([x, y, z], axis=1)
-
-
 def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_points: int = 300,
                      n_approach: int = 12, mu: float = 0.15, gripper: ParallelGripper = UMI,
                      sdf: GridSDF | None = None, min_width: float = 0.008,
@@ -66,6 +60,8 @@ def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_point
     """All collision-free antipodal grasps found from ``n_points`` random surface samples."""
     sdf = sdf or GridSDF(mesh)
     cone = np.arctan(mu)
+    # each approach's cos and sin, each computed alone as a loop over the approaches would
+    cs = np.array([(np.cos(2 * np.pi * k / n_approach), np.sin(2 * np.pi * k / n_approach)) for k in range(n_approach)])
     pts, face = trimesh.sample.sample_surface(mesh, n_points, seed=int(rng.integers(2**31)))
     normals = mesh.face_normals[face]
     origins = pts - 1e-4 * normals
@@ -87,17 +83,33 @@ def sample_antipodal(mesh: trimesh.Trimesh, rng: np.random.Generator, *, n_point
         fingers, palm = gripper_points(w, gripper)
         centre = 0.5 * (p1 + p2)
         ref = normalize(cross3(x, rng.normal(size=3)))
-        for k in range(n_approach):
-            ang = 2 * np.pi * k / n_approach
-            z_hint = np.cos(ang) * ref + np.sin(ang) * cross3(x, ref)
-            R = _frame(x, z_hint)
-            T = make_pose(R, centre)
-            if np.min(sdf(transform_points(T, fingers))) < clearance:
-                continue
-            if np.min(sdf(transform_points(T, palm))) < 0.004:
-                continue
-            out.append(Grasp(T, w, np.stack([p1, p2]), np.stack([n1, n2]), quality))
+        T = make_pose(_frames(x, cs[:, :1] * ref + cs[:, 1:] * cross3(x, ref)), centre)
+        ok = _clear(sdf, T, fingers, np.arange(n_approach), clearance)
+        for k in _clear(sdf, T, palm, ok, 0.004):
+            out.append(Grasp(T[k].copy(), w, np.stack([p1, p2]), np.stack([n1, n2]), quality))
     return out
+
+
+def _frames(x: np.ndarray, z_hints: np.ndarray) -> np.ndarray:
+    """The gripper frames (n, 3, 3) with closing axis ``x`` and approach along each row of ``z_hints`` (n, 3),
+    made orthogonal to ``x``: z = normalize(z_hint − (z_hint·x) x), y = z × x. Written element by element,
+    it has the same bits as one frame at a time with ``np.dot`` and :func:`cross3` (a 3-vector's ``np.dot``
+    sums its products in order, as here; ``tests/test_generator_fast_paths.py`` compares them)."""
+    d = (z_hints[:, 0] * x[0] + z_hints[:, 1] * x[1]) + z_hints[:, 2] * x[2]
+    z = normalize(z_hints - d[:, None] * x)
+    y = np.stack([z[:, 1] * x[2] - z[:, 2] * x[1], z[:, 2] * x[0] - z[:, 0] * x[2], z[:, 0] * x[1] - z[:, 1] * x[0]],
+                 axis=1)
+    return np.stack([np.broadcast_to(x, z.shape), y, z], axis=2)
+
+
+def _clear(sdf: GridSDF, T: np.ndarray, points: np.ndarray, which: np.ndarray, gap: float) -> np.ndarray:
+    """The indices of ``which`` at whose pose ``T[k]`` every one of ``points`` (gripper frame) lies at least
+    ``gap`` from the object. Each pose's points are placed by :func:`transform_points`'s own product (the
+    same bits as one pose at a time) and queried together: a field's values are per point."""
+    if not len(which):
+        return which
+    placed = np.concatenate([transform_points(T[k], points) for k in which])
+    return which[sdf(placed).reshape(len(which), -1).min(axis=1) >= gap]
 
 
 # ----------------------------------------------------------------------------- table clearance

@@ -566,3 +566,54 @@ def _path_reference(angles, finger):
         a[finger] = H.close_toward(H.HandPose(a), finger, c)
         out.append(a[finger])
     return out
+
+
+def _sample_antipodal_reference(mesh, rng, n_points, n_approach, sdf, mu=0.15, min_width=0.008, clearance=0.001):
+    """The grasp sampler as it was: one approach at a time, each gripper check its own query."""
+    from h2g_bench.grasping import Grasp, gripper_points
+    from h2g_bench.grippers import UMI
+    from h2g_bench.raycast import intersects_location
+
+    cone = np.arctan(mu)
+    pts, face = trimesh.sample.sample_surface(mesh, n_points, seed=int(rng.integers(2**31)))
+    normals = mesh.face_normals[face]
+    locs, ray_idx, tri = intersects_location(mesh, pts - 1e-4 * normals, -normals, multiple_hits=False)
+    out = []
+    for loc, i, t in zip(locs, ray_idx, tri):
+        p1, n1, p2, n2 = pts[i], normals[i], loc, mesh.face_normals[t]
+        w = float(np.linalg.norm(p2 - p1))
+        if not (min_width <= w <= UMI.max_width - 0.004):
+            continue
+        x = (p2 - p1) / w
+        a1, a2 = np.arccos(np.clip(np.dot(-n1, x), -1, 1)), np.arccos(np.clip(np.dot(n2, x), -1, 1))
+        if max(a1, a2) > cone:
+            continue
+        fingers, palm = gripper_points(w, UMI)
+        centre = 0.5 * (p1 + p2)
+        ref = G.normalize(G.cross3(x, rng.normal(size=3)))
+        for k in range(n_approach):
+            ang = 2 * np.pi * k / n_approach
+            z_hint = np.cos(ang) * ref + np.sin(ang) * G.cross3(x, ref)
+            z = G.normalize(z_hint - np.dot(z_hint, x) * x)
+            T = G.make_pose(np.stack([x, G.cross3(z, x), z], axis=1), centre)
+            if np.min(sdf(G.transform_points(T, fingers))) < clearance or np.min(sdf(G.transform_points(T, palm))) < 0.004:
+                continue
+            out.append(Grasp(T, w, np.stack([p1, p2]), np.stack([n1, n2]), 1.0 - max(a1, a2) / cone))
+    return out
+
+
+@pytest.mark.parametrize("mesh", _CHORD_MESHES)
+def test_the_grasp_samplers_approaches_checked_together_are_the_one_by_one_search_bit_for_bit(mesh):
+    """Every approach of a sampled contact pair framed at once and its gripper checked in one query: the grasps
+    (their order, every array's bits, quality) are the approach-by-approach search's."""
+    from h2g_bench.grasping import sample_antipodal
+
+    sdf = GridSDF(mesh)
+    for n_approach in (12, 16):
+        want = _sample_antipodal_reference(mesh, np.random.default_rng(n_approach), 120, n_approach, sdf)
+        got = sample_antipodal(mesh, np.random.default_rng(n_approach), n_points=120, n_approach=n_approach, sdf=sdf)
+        assert len(want) == len(got) > 20
+        for a, b in zip(want, got):
+            for u, v in ((a.T_obj_tcp, b.T_obj_tcp), (a.contacts, b.contacts), (a.normals, b.normals)):
+                assert u.tobytes() == v.tobytes()
+            assert a.width == b.width and a.quality == b.quality
