@@ -138,8 +138,8 @@ REVISIONS[5] = replace(REVISIONS[4], start_grasps="placed", hold_reach_screen=Tr
 # (hold_max_backoff, hold_far_backoff="last"): the hand aims at the backed-off TCP, off the object, and such
 # holds cost 0.7-1.6 CPU s per usable hold against 0.2-0.3 s below 20 mm; +8.5 % kept per CPU s, the same
 # episodes per slot, flips and similarity. With the grasp sampler's shared speed-up: 2.97x revision 3 on mini
-# (revision 5: 2.43x), and 3.23x on full 200-241 before that speed-up (docs/data.md, "Draft revision 6: holds on
-# backed-off grasps last").
+# (revision 5: 2.43x) and 3.30x on full 200-241 (2.27x) (docs/data.md, "Draft revision 6: holds on backed-off
+# grasps last").
 DRAFT_REVISIONS: dict[int, GeneratorConfig] = {6: replace(REVISIONS[5], reach_restarts=1, ik_stall_iters=5,
                                                           tracker_draws="per_frame", hold_max_backoff=0.02,
                                                           hold_far_backoff="last")}
