@@ -189,14 +189,16 @@ class GeneratorConfig:
     # start_grasps="placed" always does (_placed_hold_on's screen_reach). False (revision 4): the first
     # flip_grasp_tries grasps get a hand, and a hold out of reach is rejected after it was placed.
     hold_reach_screen: bool = False
-    # A placed hold (_placed_hold_on) is not tried on a grasp whose TCP the table back-off
-    # (grasping.table_feasible_grasps, up to 3 cm along the approach) moved more than this from its contacts'
-    # midpoint: the hand is aimed at the TCP, so it reaches for a point that far off the object, and the hold
-    # rarely pairs. None (every listed revision): no such screen. 0.02 m (draft 6): on mini's 42 training and
-    # validation objects (draft 6 before it), grasps backed off 20-30 mm took 38 % of the placed holds' CPU
-    # time for 11 % of the usable holds (1.2 s per usable hold against 0.2 s below 20 mm; docs/data.md).
+    # Placed holds (_placed_hold_on) on a grasp whose TCP the table back-off (grasping.table_feasible_grasps,
+    # up to 3 cm along the approach) moved more than this from its contacts' midpoint: the hand is aimed at
+    # the TCP, so it reaches for a point that far off the object, and the hold rarely pairs. Such grasps get
+    # no hand (hold_far_backoff="skip") or one after every other grasp ("last"). None (every listed revision):
+    # no such rule. 0.02 m, "last" (draft 6): on mini's 42 training and validation objects (draft 6 before it),
+    # grasps backed off 20-30 mm took 38 % of the placed holds' CPU time for 11 % of the usable holds (1.1 s
+    # per usable hold against 0.2-0.3 s below 20 mm); skipping them cost some objects their only grasps
+    # (docs/data.md).
     hold_max_backoff: float | None = None
-    hold_far_backoff: str = "skip"  # such grasps: "skip" (no hand), or "last" (tried after every other one)
+    hold_far_backoff: str = "skip"
     # The random IK restarts of each generator reach check's first, cold solve (the placed holds' reach
     # screen, the hold, the motion's end poses and path), after the one from the arm's home pose. 4: every
     # listed revision. Why fewer (draft revision 6, issue 19 item 5): on mini's training units 0-23
@@ -639,8 +641,8 @@ def _placed_hold_on(obj: ObjectAsset, hand: HandModel, grasps: list[Grasp], O1: 
     (a hand costs ~65 ms, a reach check a few), and does not count as a try; the final hold, which the
     UMI's imitation moves by up to the centre bound, is checked again. Without it (revision 4's flips)
     the first ``tries`` grasps get a hand whether or not the robot can reach them. ``cfg.hold_max_backoff``
-    passes over grasps the table backed off further than that (before the draws of the tries, so those
-    stay in their order)."""
+    passes over grasps the table backed off further than that, or moves them behind the others
+    (``cfg.hold_far_backoff``), before the draws of the tries."""
     from h2g_bench.synth.hand_first import placed_hold
 
     arm = _side_arm(O1)
